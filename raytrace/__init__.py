@@ -1,0 +1,41 @@
+"""raytrace: "Ray Tracing in One Weekend" (book 1, v4) as pure JAX functions."""
+
+from .camera import Camera as Camera
+from .camera import camera_basis as camera_basis
+from .camera import get_ray as get_ray
+from .camera import image_height_for as image_height_for
+from .camera import initialize as initialize
+from .image import linear_to_gamma as linear_to_gamma
+from .image import save_linear as save_linear
+from .image import save_png as save_png
+from .image import show as show
+from .image import to_uint8 as to_uint8
+from .material import reflect as reflect
+from .material import reflectance as reflectance
+from .material import refract as refract
+from .material import scatter as scatter
+from .ray import Ray as Ray
+from .ray import at as at
+from .render import render as render
+from .render import render_batch as render_batch
+from .render import render_per_ray as render_per_ray
+from .render import render_with_stats as render_with_stats
+from .scene import BUILTIN_SCENES as BUILTIN_SCENES
+from .scene import CameraSettings as CameraSettings
+from .scene import ConstantSky as ConstantSky
+from .scene import Dielectric as Dielectric
+from .scene import GradientSky as GradientSky
+from .scene import Lambertian as Lambertian
+from .scene import Metal as Metal
+from .scene import Scene as Scene
+from .scene import SceneError as SceneError
+from .scene import Sphere as Sphere
+from .scene import builtin_scene as builtin_scene
+from .scene import load_scene as load_scene
+from .scene import save_scene as save_scene
+from .trace import ray_color as ray_color
+from .world import World as World
+from .world import camera_from_settings as camera_from_settings
+from .world import prepare as prepare
+
+__version__ = "0.1.0"

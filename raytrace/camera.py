@@ -1,0 +1,234 @@
+"""The positionable camera: ``lookfrom``, ``lookat``, ``vup``, ``vfov`` and defocus blur.
+
+The book's ``camera`` keeps its public settings apart from what ``initialize()`` derives from them.
+Here the settings are keyword arguments and ``initialize`` is a pure function returning a
+:class:`Camera` pytree of the derived quantities:
+
+* the orthonormal basis ``w = unit(lookfrom - lookat)`` (pointing *backward*),
+  ``u = unit(cross(vup, w))`` (right), ``v = cross(w, u)`` (up);
+* the viewport, ``2 tan(vfov / 2) focus_dist`` high and as wide as the *real* image ratio;
+* ``pixel00_loc``, the centre of the top-left pixel, and the steps ``pixel_delta_u`` / ``_v``;
+* the defocus disk, radius ``focus_dist tan(defocus_angle / 2)``.
+
+``get_ray`` turns a pixel ``(i, j)`` and a PRNG key into one jittered camera ray.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.typing import ArrayLike
+
+from .ray import Ray
+from .sampling import pixel_jitter, random_in_unit_disk
+from .vec import cross, unit
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Camera:
+    """What ``initialize`` derives; every vector is ``[3]`` (or ``[B, 3]`` for a batch of cameras).
+
+    ``image_width``, ``image_height`` and ``defocus`` are static: they fix array shapes and whether
+    the kernel samples the defocus disk at all. Every float is a traced leaf, so moving or turning
+    the camera never recompiles a jitted render.
+    """
+
+    center: jax.Array
+    pixel00_loc: jax.Array
+    pixel_delta_u: jax.Array
+    pixel_delta_v: jax.Array
+    u: jax.Array
+    v: jax.Array
+    w: jax.Array
+    defocus_disk_u: jax.Array
+    defocus_disk_v: jax.Array
+    image_width: int = dataclasses.field(metadata=dict(static=True))
+    image_height: int = dataclasses.field(metadata=dict(static=True))
+    defocus: bool = dataclasses.field(metadata=dict(static=True))
+
+
+def image_height_for(image_width: int, aspect_ratio: float) -> int:
+    """The book's rule: ``max(1, int(image_width / aspect_ratio))``."""
+    return max(1, int(image_width / aspect_ratio))
+
+
+def camera_basis(lookfrom: ArrayLike, lookat: ArrayLike, vup: ArrayLike):
+    """The camera's frame ``(u, v, w)``: right, up and *backward*, each ``[..., 3]``.
+
+    ``w`` points from ``lookat`` back to ``lookfrom`` so that ``(u, v, w)`` is right-handed
+    (``cross(u, v) = w``) with the camera looking down ``-w``. ``vup`` only has to lie in the plane
+    that contains ``w`` and the up direction; ``cross(vup, w)`` removes its component along ``w``.
+    It must not be parallel to the view direction, which leaves "up" undefined (see ``initialize``).
+    """
+    lookfrom, lookat, vup = (jnp.asarray(x, dtype=_float_dtype()) for x in (lookfrom, lookat, vup))
+    w = unit(lookfrom - lookat)
+    u = unit(cross(vup, w))
+    v = cross(w, u)
+    return u, v, w
+
+
+def initialize(
+    *,
+    image_width: int,
+    image_height: int | None = None,
+    aspect_ratio: float = 16.0 / 9.0,
+    vfov: ArrayLike = 90.0,
+    lookfrom: ArrayLike = (0.0, 0.0, 0.0),
+    lookat: ArrayLike = (0.0, 0.0, -1.0),
+    vup: ArrayLike = (0.0, 1.0, 0.0),
+    defocus_angle: ArrayLike = 0.0,
+    focus_dist: ArrayLike = 10.0,
+    defocus: bool | None = None,
+) -> Camera:
+    """The book's ``camera::initialize()`` as a pure function.
+
+    ``image_height`` defaults to ``image_height_for(image_width, aspect_ratio)``; the viewport uses
+    the real ratio ``image_width / image_height``, not ``aspect_ratio``, so pixels stay square.
+    ``defocus`` (static) says whether rays start on the defocus disk; by default it is
+    ``defocus_angle > 0`` when that is known on the host, else True.
+
+    Concrete (non-traced) arguments are checked, and a degenerate camera raises ``ValueError``
+    naming the bad value. Under ``jit`` or ``vmap`` the floats are traced and not checked.
+    """
+    if image_height is None:
+        _check_positive_number("aspect_ratio", aspect_ratio)
+        image_height = image_height_for(int(image_width), float(aspect_ratio))
+    _check_size("image_width", image_width)
+    _check_size("image_height", image_height)
+    _check_camera(vfov, lookfrom, lookat, vup, defocus_angle, focus_dist)
+    if defocus is None:
+        angle = _concrete(defocus_angle)
+        defocus = True if angle is None else bool(np.all(angle > 0))
+
+    dtype = _float_dtype()
+    u, v, w = camera_basis(lookfrom, lookat, vup)
+    center = jnp.asarray(lookfrom, dtype)
+    vfov, defocus_angle, focus_dist = (
+        jnp.asarray(x, dtype) for x in (vfov, defocus_angle, focus_dist)
+    )
+
+    theta = jnp.deg2rad(vfov)
+    h = jnp.tan(theta / 2)
+    viewport_height = 2 * h * focus_dist
+    viewport_width = viewport_height * (image_width / image_height)
+
+    # viewport_v runs *down* the image: pixel row 0 is the top, but v points up.
+    viewport_u = viewport_width[..., None] * u
+    viewport_v = -viewport_height[..., None] * v
+    pixel_delta_u = viewport_u / image_width
+    pixel_delta_v = viewport_v / image_height
+
+    viewport_upper_left = center - focus_dist[..., None] * w - viewport_u / 2 - viewport_v / 2
+    pixel00_loc = viewport_upper_left + 0.5 * (pixel_delta_u + pixel_delta_v)
+
+    defocus_radius = focus_dist * jnp.tan(jnp.deg2rad(defocus_angle / 2))
+    return Camera(
+        center=center,
+        pixel00_loc=pixel00_loc,
+        pixel_delta_u=pixel_delta_u,
+        pixel_delta_v=pixel_delta_v,
+        u=u,
+        v=v,
+        w=w,
+        defocus_disk_u=defocus_radius[..., None] * u,
+        defocus_disk_v=defocus_radius[..., None] * v,
+        image_width=int(image_width),
+        image_height=int(image_height),
+        defocus=bool(defocus),
+    )
+
+
+def get_ray(camera: Camera, key: jax.Array, i: ArrayLike, j: ArrayLike) -> Ray:
+    """A camera ray through a random point of pixel ``(i, j)`` (column ``i``, row ``j``).
+
+    The point is jittered uniformly over the pixel's square, ``[-0.5, 0.5)`` in each direction,
+    so averaging many samples antialiases edges. With defocus the ray starts at a random point of
+    the defocus disk instead of the centre, and still passes through the same point of the focus
+    plane: objects at ``focus_dist`` stay sharp, the rest blur.
+    """
+    k_jitter, k_defocus = jax.random.split(key)
+    dtype = camera.pixel00_loc.dtype
+    offset = pixel_jitter(k_jitter, dtype=dtype)
+    pixel_sample = (
+        camera.pixel00_loc
+        + (jnp.asarray(i, dtype) + offset[0]) * camera.pixel_delta_u
+        + (jnp.asarray(j, dtype) + offset[1]) * camera.pixel_delta_v
+    )
+    if camera.defocus:
+        p = random_in_unit_disk(k_defocus, dtype=dtype)
+        origin = camera.center + p[0] * camera.defocus_disk_u + p[1] * camera.defocus_disk_v
+    else:
+        origin = camera.center
+    return Ray(origin, pixel_sample - origin)
+
+
+# --- checks on concrete inputs ---------------------------------------------------------------
+
+
+def _float_dtype():
+    return jnp.result_type(float)
+
+
+def _concrete(x) -> np.ndarray | None:
+    """``x`` as a float64 NumPy array, or None when it is traced (inside jit/vmap)."""
+    try:
+        return np.asarray(x, dtype=np.float64)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return None
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"expected a number or vector, got {x!r}") from err
+
+
+def _check_size(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+
+
+def _check_positive_number(name: str, value) -> None:
+    x = _concrete(value)
+    if x is not None and not (np.all(np.isfinite(x)) and np.all(x > 0)):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _check_camera(vfov, lookfrom, lookat, vup, defocus_angle, focus_dist) -> None:
+    vectors = {"lookfrom": lookfrom, "lookat": lookat, "vup": vup}
+    concrete = {}
+    for name, value in vectors.items():
+        x = _concrete(value)
+        if x is None:
+            continue
+        if x.shape[-1:] != (3,):
+            raise ValueError(f"{name} must be 3 numbers, got {value!r}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        concrete[name] = x
+    f = _concrete(vfov)
+    if f is not None and not (np.all(np.isfinite(f)) and np.all((f > 0) & (f < 180))):
+        raise ValueError(f"vfov must be between 0 and 180 degrees (exclusive), got {vfov!r}")
+    a = _concrete(defocus_angle)
+    if a is not None and not (np.all(np.isfinite(a)) and np.all((a >= 0) & (a < 180))):
+        raise ValueError(f"defocus_angle must be >= 0 and < 180 degrees, got {defocus_angle!r}")
+    _check_positive_number("focus_dist", focus_dist)
+    if len(concrete) == 3:
+        view = concrete["lookfrom"] - concrete["lookat"]
+        dist = np.linalg.norm(view, axis=-1)
+        if np.any(dist == 0):
+            raise ValueError(
+                f"lookfrom {lookfrom!r} equals lookat {lookat!r}: the view direction is undefined"
+            )
+        up = concrete["vup"]
+        up_len = np.linalg.norm(up, axis=-1)
+        if np.any(up_len == 0):
+            raise ValueError(f"vup must not be the zero vector, got {vup!r}")
+        sin_angle = np.linalg.norm(np.cross(up, view), axis=-1) / (up_len * dist)
+        if np.any(sin_angle < 1e-12):
+            raise ValueError(
+                f"vup {vup!r} is parallel to the view direction lookat - lookfrom: "
+                "'up' is undefined"
+            )
+
+
+__all__ = ["Camera", "camera_basis", "get_ray", "image_height_for", "initialize"]

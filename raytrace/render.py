@@ -1,0 +1,299 @@
+"""The renderer: every pixel, every sample, as a wavefront of paths.
+
+The readable way to render is ``vmap(ray_color)`` over pixels and samples (``render_per_ray``
+below). It is slow: a vmapped ``while_loop`` runs until its *slowest* lane ends, and in every batch
+a few glass or metal paths bounce to ``max_depth`` while most end after two or three segments.
+
+The wavefront keeps a fixed set of ``lanes`` paths in flight. Each step traces one segment of
+every lane with the shared per-ray physics (``trace.bounce``, vmapped); a lane whose path ended
+adds its radiance to its pixel and immediately takes the next sample in line, starting a fresh
+camera ray. No lane waits for another, memory is ``lanes`` paths plus the image whatever the sample
+count, and the work is proportional to the segments actually traced.
+
+Samples are numbered ``s = sample * P + pixel`` (``P`` pixels, row 0 the top), and every sample's
+random numbers come from ``trace.sample_keys(key, pixel, sample)``, so the image depends only on
+the key, not on the schedule: the same key gives the same image bit for bit, and
+``render_per_ray`` computes the same samples.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .camera import Camera, get_ray
+from .scene import Scene
+from .trace import Path, bounce, camera_path, ray_color, sample_keys
+from .world import World, prepare
+
+DEFAULT_LANES = 1024
+
+Progress = Callable[[int, int, float], None]
+"""``progress(samples_done, samples_total, seconds_elapsed)``, called between kernel calls."""
+
+
+class Wavefront(NamedTuple):
+    """The renderer's state: ``lanes`` paths in flight and the image being accumulated."""
+
+    sample: jax.Array  # [lanes] int32: which sample each lane traces (>= total: idle)
+    path: Path  # [lanes] paths
+    k_path: jax.Array  # [lanes] keys of the paths' bounces
+    bounces: jax.Array  # [lanes] int32: segments traced so far on this path
+    next_sample: jax.Array  # int32: the first sample not yet started
+    finished: jax.Array  # int32: samples completed
+    segments: jax.Array  # float32: ray segments traced (for rays/s)
+    image: jax.Array  # [P, 3]: the sum of finished samples' radiance
+
+
+def _start_paths(camera: Camera, key, sample, max_depth):
+    """Camera paths for sample numbers ``sample: [lanes]``."""
+    n_pixels = camera.image_width * camera.image_height
+    pixel = sample % n_pixels
+    k_camera, k_path = jax.vmap(sample_keys, in_axes=(None, 0, 0))(key, pixel, sample // n_pixels)
+    ray = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
+        camera, k_camera, pixel % camera.image_width, pixel // camera.image_width
+    )
+    return jax.vmap(camera_path, in_axes=(0, None))(ray, max_depth), k_path
+
+
+def _select(mask, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y), a, b)
+
+
+def _init(camera: Camera, world: World, key, spp, max_depth, lanes: int) -> Wavefront:
+    n_pixels = camera.image_width * camera.image_height
+    sample = jnp.arange(lanes, dtype=jnp.int32)
+    path, k_path = _start_paths(camera, key, sample, max_depth)
+    dtype = world.spheres.radius.dtype
+    return Wavefront(
+        sample=sample,
+        path=path,
+        k_path=k_path,
+        bounces=jnp.zeros(lanes, jnp.int32),
+        next_sample=jnp.int32(lanes),
+        finished=jnp.int32(0),
+        segments=jnp.float32(0),
+        image=jnp.zeros((n_pixels, 3), dtype),
+    )
+
+
+def _step(camera: Camera, world: World, key, total, max_depth, state: Wavefront) -> Wavefront:
+    n_pixels = camera.image_width * camera.image_height
+    active = state.sample < total
+    keys = jax.vmap(jax.random.fold_in)(state.k_path, state.bounces)
+    path, radiance, done = jax.vmap(bounce, in_axes=(None, 0, 0))(world, keys, state.path)
+    target = jnp.where(active, state.sample % n_pixels, n_pixels)  # idle lanes: out of range
+    image = state.image.at[target].add(radiance, mode="drop")
+    ended = done & active
+    # Lanes whose path ended take the next samples in line, in lane order.
+    refill = done | ~active
+    new_sample = state.next_sample + jnp.cumsum(refill, dtype=jnp.int32) - 1
+    fresh, fresh_keys = _start_paths(camera, key, jnp.minimum(new_sample, total), max_depth)
+    return Wavefront(
+        sample=jnp.where(refill, jnp.minimum(new_sample, total), state.sample),
+        path=_select(refill, fresh, path),
+        k_path=jnp.where(refill, fresh_keys, state.k_path),
+        bounces=jnp.where(refill, 0, state.bounces + 1),
+        next_sample=jnp.minimum(state.next_sample + jnp.sum(refill, dtype=jnp.int32), total),
+        finished=state.finished + jnp.sum(ended, dtype=jnp.int32),
+        segments=state.segments + jnp.sum(active, dtype=jnp.float32),
+        image=image,
+    )
+
+
+def _advance_impl(camera, world, key, spp, max_depth, steps, state):
+    """Up to ``steps`` wavefront steps, stopping early when every sample is done."""
+    total = spp * camera.image_width * camera.image_height
+
+    def cond(carry):
+        n, s = carry
+        return (n < steps) & (s.finished < total)
+
+    def body(carry):
+        n, s = carry
+        return n + 1, _step(camera, world, key, total, max_depth, s)
+
+    _, state = jax.lax.while_loop(cond, body, (jnp.int32(0), state))
+    return state
+
+
+_start = jax.jit(_init, static_argnames=("lanes",))
+_advance = jax.jit(_advance_impl, donate_argnames=("state",))
+
+
+@functools.partial(jax.jit, static_argnames=("lanes",))
+def _start_batched(cameras, worlds, keys, spp, max_depth, lanes):
+    return jax.vmap(lambda c, w, k: _init(c, w, k, spp, max_depth, lanes))(cameras, worlds, keys)
+
+
+@functools.partial(jax.jit, donate_argnames=("state",))
+def _advance_batched(cameras, worlds, keys, spp, max_depth, steps, state):
+    return jax.vmap(lambda c, w, k, s: _advance_impl(c, w, k, spp, max_depth, steps, s))(
+        cameras, worlds, keys, state
+    )
+
+
+class RenderStats(NamedTuple):
+    seconds: float
+    segments: int
+    samples: int
+
+    @property
+    def rays_per_second(self) -> float:
+        return self.segments / self.seconds if self.seconds > 0 else float("nan")
+
+
+def _check_counts(spp, max_depth) -> tuple[int, int]:
+    for name, value in (("samples_per_pixel", spp), ("max_depth", max_depth)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+    return int(spp), int(max_depth)
+
+
+def render_prepared(
+    camera: Camera,
+    world: World,
+    key: jax.Array,
+    samples_per_pixel: int,
+    max_depth: int,
+    *,
+    lanes: int = DEFAULT_LANES,
+    progress: Progress | None = None,
+    batched: bool = False,
+) -> tuple[jax.Array, RenderStats]:
+    """Render an already prepared ``(camera, world)``; see ``render``. Returns the linear image
+    ``[H, W, 3]`` (``[B, H, W, 3]`` when ``batched``) and timing figures."""
+    spp, max_depth = _check_counts(samples_per_pixel, max_depth)
+    n_pixels = camera.image_width * camera.image_height
+    total = spp * n_pixels
+    if total >= 2**31 - 2 * lanes:
+        raise ValueError(
+            f"{camera.image_width}x{camera.image_height} at {spp} samples per pixel is more than "
+            "2^31 samples in one render: use fewer samples and average several renders"
+        )
+    t0 = time.perf_counter()
+    if batched:
+        key = jax.vmap(lambda b: jax.random.fold_in(key, b))(jnp.arange(camera.center.shape[0]))
+        state = _start_batched(camera, world, key, spp, max_depth, lanes=lanes)
+        advance = _advance_batched
+    else:
+        state = _start(camera, world, key, spp, max_depth, lanes=lanes)
+        advance = _advance
+    steps = 8
+    while True:
+        t_call = time.perf_counter()
+        state = advance(camera, world, key, spp, max_depth, steps, state)
+        finished = int(np.min(np.asarray(state.finished)))
+        call_seconds = time.perf_counter() - t_call
+        if progress is not None:
+            progress(finished, total, time.perf_counter() - t0)
+        if finished >= total:
+            break
+        # Aim for about a quarter of a second per call: responsive progress, negligible overhead.
+        steps = int(np.clip(steps * 0.25 / max(call_seconds, 1e-3), 1, 4096))
+    image = state.image / spp
+    shape = image.shape[:-2] + (camera.image_height, camera.image_width, 3)
+    image = image.reshape(shape).astype(jnp.float32)
+    image.block_until_ready()
+    stats = RenderStats(time.perf_counter() - t0, int(np.sum(np.asarray(state.segments))), total)
+    return image, stats
+
+
+def render(
+    camera: Camera | None,
+    scene: Scene,
+    key: jax.Array,
+    samples_per_pixel: int | None = None,
+    max_depth: int | None = None,
+    *,
+    precision: str = "float32",
+    lanes: int = DEFAULT_LANES,
+    progress: Progress | None = None,
+) -> jax.Array:
+    """Render ``scene`` through ``camera`` to a linear float32 image ``[H, W, 3]`` (row 0 the top).
+
+    ``camera`` is a :class:`Camera` from ``initialize`` (``None``: the scene's own settings,
+    computed in float64); ``samples_per_pixel`` and ``max_depth`` default to the scene's. The
+    scene is moved into the camera's frame in float64 first (``world.prepare``), then traced in
+    ``precision`` ("float32" or "float64"). The same key gives the same image bit for bit.
+    """
+    return render_with_stats(
+        camera, scene, key, samples_per_pixel, max_depth,
+        precision=precision, lanes=lanes, progress=progress,
+    )[0]
+
+
+def render_with_stats(
+    camera, scene, key, samples_per_pixel=None, max_depth=None, *, precision="float32",
+    lanes=DEFAULT_LANES, progress=None,
+) -> tuple[jax.Array, RenderStats]:
+    """``render``, also returning a :class:`RenderStats` (seconds, ray segments, samples)."""
+    spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
+    depth = scene.camera.max_depth if max_depth is None else max_depth
+    if precision not in ("float32", "float64"):
+        raise ValueError(f"precision must be 'float32' or 'float64', got {precision!r}")
+    with jax.enable_x64(precision == "float64"):
+        kernel_camera, world = prepare(scene, camera, dtype=jnp.dtype(precision))
+        return render_prepared(kernel_camera, world, key, spp, depth, lanes=lanes, progress=progress)
+
+
+def render_batch(
+    cameras: Camera,
+    scene: Scene,
+    key: jax.Array,
+    samples_per_pixel: int | None = None,
+    max_depth: int | None = None,
+    *,
+    lanes: int = DEFAULT_LANES,
+    progress: Progress | None = None,
+) -> jax.Array:
+    """Render one scene through a stack of cameras (leading axis ``B``, one image size) in one
+    jitted call: ``[B, H, W, 3]``. Camera ``b`` draws from ``fold_in(key, b)``."""
+    spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
+    depth = scene.camera.max_depth if max_depth is None else max_depth
+    kernel_camera, world = prepare(scene, cameras)
+    return render_prepared(
+        kernel_camera, world, key, spp, depth, lanes=lanes, progress=progress, batched=True
+    )[0]
+
+
+def render_per_ray(camera: Camera | None, scene: Scene, key, samples_per_pixel=None, max_depth=None):
+    """The teaching renderer: ``vmap`` of ``ray_color`` over every pixel, looped over samples.
+
+    Same samples, same image as ``render`` (up to float summation order), but every vmapped batch
+    runs as long as its longest path: use it to read, not to render.
+    """
+    spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
+    depth = scene.camera.max_depth if max_depth is None else max_depth
+    spp, depth = _check_counts(spp, depth)
+    kernel_camera, world = prepare(scene, camera)
+    return _render_per_ray(kernel_camera, world, key, spp, depth)
+
+
+@functools.partial(jax.jit, static_argnames=("spp",))
+def _render_per_ray(camera, world, key, spp, max_depth):
+    width, height = camera.image_width, camera.image_height
+    pixel = jnp.arange(width * height)
+
+    def one_sample(pixel, sample):
+        k_camera, k_path = sample_keys(key, pixel, sample)
+        ray = get_ray(camera, k_camera, pixel % width, pixel // width)
+        return ray_color(world, k_path, ray, max_depth)
+
+    def add_sample(total, sample):
+        return total + jax.vmap(one_sample, in_axes=(0, None))(pixel, sample), None
+
+    total, _ = jax.lax.scan(add_sample, jnp.zeros((width * height, 3), world.spheres.radius.dtype),
+                            jnp.arange(spp))
+    return (total / spp).reshape(height, width, 3).astype(jnp.float32)
+
+
+__all__ = [
+    "DEFAULT_LANES", "RenderStats", "render", "render_batch", "render_per_ray", "render_prepared",
+    "render_with_stats",
+]

@@ -1,0 +1,470 @@
+"""Scenes on the host: what a scene file says, checked, in float64.
+
+A :class:`Scene` is plain frozen dataclasses of Python floats (the camera settings, the sky and a
+tuple of spheres), validated with errors that name the offending key. It is the single source of
+truth for the JSON format ``raytrace-scene/1`` (``load_scene``/``save_scene``) and for the book's
+scenes (``builtin_scene``). ``world.prepare`` turns one into arrays for the kernel.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import os
+import tempfile
+from importlib import resources
+from pathlib import Path
+from typing import Any, Union
+
+import numpy as np
+
+FORMAT = "raytrace-scene/1"
+BUILTIN_SCENES = ("lesson_camera", "lesson_wide", "final_cover", "white_furnace")
+DEFAULT_SCENE = "lesson_camera"
+
+Vec3 = tuple[float, float, float]
+
+
+class SceneError(ValueError):
+    """A scene (file, dict or override) that cannot be rendered; the message names the key."""
+
+
+# --- the data -------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Lambertian:
+    albedo: Vec3
+
+
+@dataclasses.dataclass(frozen=True)
+class Metal:
+    albedo: Vec3
+    fuzz: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Dielectric:
+    refraction_index: float
+
+
+Material = Union[Lambertian, Metal, Dielectric]
+
+
+@dataclasses.dataclass(frozen=True)
+class Sphere:
+    center: Vec3
+    radius: float
+    material: Material
+
+
+@dataclasses.dataclass(frozen=True)
+class GradientSky:
+    bottom: Vec3 = (1.0, 1.0, 1.0)
+    top: Vec3 = (0.5, 0.7, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstantSky:
+    color: Vec3 = (1.0, 1.0, 1.0)
+
+
+Sky = Union[GradientSky, ConstantSky]
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraSettings:
+    """The book camera's public settings. Give ``aspect_ratio`` or ``image_height`` (or both, if
+    they agree); ``image_height`` (the property) is the one the renderer uses."""
+
+    image_width: int = 400
+    aspect_ratio: float | None = 16.0 / 9.0
+    height: int | None = None
+    vfov: float = 90.0
+    lookfrom: Vec3 = (0.0, 0.0, 0.0)
+    lookat: Vec3 = (0.0, 0.0, -1.0)
+    vup: Vec3 = (0.0, 1.0, 0.0)
+    defocus_angle: float = 0.0
+    focus_dist: float = 10.0
+    samples_per_pixel: int = 10
+    max_depth: int = 10
+
+    @property
+    def image_height(self) -> int:
+        if self.height is not None:
+            return self.height
+        return max(1, int(self.image_width / self.aspect_ratio))
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    camera: CameraSettings
+    spheres: tuple[Sphere, ...]
+    sky: Sky = GradientSky()
+
+    def with_camera(self, **changes) -> Scene:
+        """A copy with some camera settings replaced, validated (``SceneError`` names the key)."""
+        if "image_height" in changes:
+            changes["height"] = changes.pop("image_height")
+            changes.setdefault("aspect_ratio", None)
+        elif "image_width" in changes and self.camera.height is not None:
+            changes.setdefault("height", None)
+            if self.camera.aspect_ratio is None:
+                changes["aspect_ratio"] = self.camera.image_width / self.camera.height
+        return scene_from_dict(scene_to_dict(dataclasses.replace(
+            self, camera=dataclasses.replace(self.camera, **changes))))
+
+
+# --- validation -----------------------------------------------------------------------------
+
+
+def _suggest(key: str, allowed) -> str:
+    close = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.6)
+    return f"; did you mean '{close[0]}'?" if close else f" (allowed: {', '.join(sorted(allowed))})"
+
+
+def _check_keys(obj: dict, path: str, required: set[str], optional: set[str]) -> None:
+    allowed = required | optional
+    for key in obj:
+        if key not in allowed:
+            raise SceneError(f"{path}{key}: unknown key{_suggest(str(key), allowed)}")
+    for key in sorted(required):
+        if key not in obj:
+            raise SceneError(f"{path}{key}: missing required key")
+
+
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneError(f"{name}: expected a number, got {json.dumps(value)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise SceneError(f"{name}: expected a finite number, got {value!r}")
+    return x
+
+
+def _integer(value: Any, name: str, minimum: int = 1) -> int:
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise SceneError(f"{name}: expected a whole number, got {json.dumps(value)}")
+    if value < minimum:
+        raise SceneError(f"{name}: must be >= {minimum}, got {value}")
+    return value
+
+
+def _vec3(value: Any, name: str) -> Vec3:
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise SceneError(f"{name}: expected 3 numbers, got {json.dumps(value, default=str)}")
+    return tuple(_number(x, f"{name}[{i}]") for i, x in enumerate(value))
+
+
+def _color(value: Any, name: str) -> Vec3:
+    rgb = _vec3(value, name)
+    for i, x in enumerate(rgb):
+        if not 0.0 <= x <= 1.0:
+            raise SceneError(f"{name}[{i}]: must be in [0, 1], got {x}")
+    return rgb
+
+
+def _sky_color(value: Any, name: str) -> Vec3:
+    rgb = _vec3(value, name)
+    for i, x in enumerate(rgb):
+        if x < 0:
+            raise SceneError(f"{name}[{i}]: must be >= 0, got {x}")
+    return rgb
+
+
+def _object(value: Any, name: str) -> dict:
+    if not isinstance(value, dict):
+        raise SceneError(f"{name}: expected an object, got {json.dumps(value, default=str)}")
+    return value
+
+
+_CAMERA_KEYS = {
+    "image_width", "aspect_ratio", "image_height", "vfov", "lookfrom", "lookat", "vup",
+    "defocus_angle", "focus_dist", "samples_per_pixel", "max_depth",
+}
+
+
+def _camera_from_dict(obj: Any) -> CameraSettings:
+    obj = _object(obj, "camera")
+    _check_keys(obj, "camera.", {"image_width"}, _CAMERA_KEYS - {"image_width"})
+    width = _integer(obj["image_width"], "camera.image_width")
+    aspect = height = None
+    if "aspect_ratio" in obj:
+        aspect = _number(obj["aspect_ratio"], "camera.aspect_ratio")
+        if aspect <= 0:
+            raise SceneError(f"camera.aspect_ratio: must be > 0, got {aspect}")
+    if "image_height" in obj:
+        height = _integer(obj["image_height"], "camera.image_height")
+    if aspect is None and height is None:
+        raise SceneError("camera.aspect_ratio: missing (give aspect_ratio or image_height)")
+    if aspect is not None and height is not None and height != max(1, int(width / aspect)):
+        raise SceneError(
+            f"camera.image_height: {height} disagrees with image_width / aspect_ratio "
+            f"(which gives {max(1, int(width / aspect))})"
+        )
+    d = CameraSettings()
+    vfov = _number(obj.get("vfov", d.vfov), "camera.vfov")
+    if not 0 < vfov < 180:
+        raise SceneError(f"camera.vfov: must be between 0 and 180 degrees (exclusive), got {vfov}")
+    lookfrom = _vec3(obj.get("lookfrom", d.lookfrom), "camera.lookfrom")
+    lookat = _vec3(obj.get("lookat", d.lookat), "camera.lookat")
+    vup = _vec3(obj.get("vup", d.vup), "camera.vup")
+    view = np.subtract(lookat, lookfrom)
+    if not np.any(view):
+        raise SceneError(f"camera.lookat: equals lookfrom {list(lookfrom)}; the view is undefined")
+    if not np.any(vup):
+        raise SceneError("camera.vup: must not be the zero vector")
+    sin_angle = np.linalg.norm(np.cross(vup, view)) / (np.linalg.norm(vup) * np.linalg.norm(view))
+    if sin_angle < 1e-12:
+        raise SceneError(f"camera.vup: {list(vup)} is parallel to lookat - lookfrom; 'up' is undefined")
+    defocus_angle = _number(obj.get("defocus_angle", d.defocus_angle), "camera.defocus_angle")
+    if not 0 <= defocus_angle < 180:
+        raise SceneError(f"camera.defocus_angle: must be >= 0 and < 180, got {defocus_angle}")
+    focus_dist = _number(obj.get("focus_dist", d.focus_dist), "camera.focus_dist")
+    if focus_dist <= 0:
+        raise SceneError(f"camera.focus_dist: must be > 0, got {focus_dist}")
+    return CameraSettings(
+        image_width=width,
+        aspect_ratio=aspect,
+        height=height,
+        vfov=vfov,
+        lookfrom=lookfrom,
+        lookat=lookat,
+        vup=vup,
+        defocus_angle=defocus_angle,
+        focus_dist=focus_dist,
+        samples_per_pixel=_integer(
+            obj.get("samples_per_pixel", d.samples_per_pixel), "camera.samples_per_pixel"
+        ),
+        max_depth=_integer(obj.get("max_depth", d.max_depth), "camera.max_depth"),
+    )
+
+
+def _material_from_dict(obj: Any, path: str) -> Material:
+    obj = _object(obj, path)
+    if "type" not in obj:
+        raise SceneError(f"{path}.type: missing required key")
+    kind = obj["type"]
+    kinds = {"lambertian", "metal", "dielectric"}
+    if kind not in kinds:
+        raise SceneError(
+            f"{path}.type: unknown material {json.dumps(kind)}{_suggest(str(kind), kinds)}"
+        )
+    if kind == "lambertian":
+        _check_keys(obj, f"{path}.", {"type", "albedo"}, set())
+        return Lambertian(_color(obj["albedo"], f"{path}.albedo"))
+    if kind == "metal":
+        _check_keys(obj, f"{path}.", {"type", "albedo"}, {"fuzz"})
+        fuzz = _number(obj.get("fuzz", 0.0), f"{path}.fuzz")
+        if fuzz < 0:
+            raise SceneError(f"{path}.fuzz: must be >= 0, got {fuzz}")
+        return Metal(_color(obj["albedo"], f"{path}.albedo"), fuzz)
+    _check_keys(obj, f"{path}.", {"type", "refraction_index"}, set())
+    ri = _number(obj["refraction_index"], f"{path}.refraction_index")
+    if ri <= 0:
+        raise SceneError(f"{path}.refraction_index: must be > 0, got {ri}")
+    return Dielectric(ri)
+
+
+def _sphere_from_dict(obj: Any, path: str) -> Sphere:
+    obj = _object(obj, path)
+    _check_keys(obj, f"{path}.", {"center", "radius", "material"}, set())
+    radius = _number(obj["radius"], f"{path}.radius")
+    if radius <= 0:
+        raise SceneError(f"{path}.radius: must be > 0, got {radius}")
+    return Sphere(_vec3(obj["center"], f"{path}.center"), radius,
+                  _material_from_dict(obj["material"], f"{path}.material"))
+
+
+def _sky_from_dict(obj: Any) -> Sky:
+    obj = _object(obj, "sky")
+    kind = obj.get("type")
+    if kind == "gradient":
+        _check_keys(obj, "sky.", {"type"}, {"bottom", "top"})
+        d = GradientSky()
+        return GradientSky(_sky_color(obj.get("bottom", d.bottom), "sky.bottom"),
+                           _sky_color(obj.get("top", d.top), "sky.top"))
+    if kind == "constant":
+        _check_keys(obj, "sky.", {"type", "color"}, set())
+        return ConstantSky(_sky_color(obj["color"], "sky.color"))
+    if kind is None:
+        raise SceneError("sky.type: missing required key ('gradient' or 'constant')")
+    raise SceneError(f"sky.type: unknown sky {json.dumps(kind)}{_suggest(str(kind), {'gradient', 'constant'})}")
+
+
+def scene_from_dict(obj: Any) -> Scene:
+    """Check a decoded ``raytrace-scene/1`` document and build the :class:`Scene`."""
+    obj = _object(obj, "scene")
+    _check_keys(obj, "", {"camera", "spheres"}, {"format", "sky"})
+    if obj.get("format", FORMAT) != FORMAT:
+        raise SceneError(f"format: expected {json.dumps(FORMAT)}, got {json.dumps(obj['format'])}")
+    camera = _camera_from_dict(obj["camera"])
+    sky = _sky_from_dict(obj["sky"]) if "sky" in obj else GradientSky()
+    spheres = obj["spheres"]
+    if not isinstance(spheres, list):
+        raise SceneError(f"spheres: expected a list, got {json.dumps(spheres, default=str)}")
+    if not spheres:
+        raise SceneError("spheres: the scene needs at least one sphere")
+    return Scene(camera, tuple(_sphere_from_dict(s, f"spheres[{i}]") for i, s in enumerate(spheres)), sky)
+
+
+def _material_to_dict(m: Material) -> dict:
+    if isinstance(m, Lambertian):
+        return {"type": "lambertian", "albedo": list(m.albedo)}
+    if isinstance(m, Metal):
+        return {"type": "metal", "albedo": list(m.albedo), "fuzz": m.fuzz}
+    return {"type": "dielectric", "refraction_index": m.refraction_index}
+
+
+def scene_to_dict(scene: Scene) -> dict:
+    """The JSON document for ``scene``; ``scene_from_dict`` reads it back to an equal Scene."""
+    c = scene.camera
+    camera = {"image_width": c.image_width}
+    if c.aspect_ratio is not None:
+        camera["aspect_ratio"] = c.aspect_ratio
+    if c.height is not None:
+        camera["image_height"] = c.height
+    camera.update(vfov=c.vfov, lookfrom=list(c.lookfrom), lookat=list(c.lookat), vup=list(c.vup),
+                  defocus_angle=c.defocus_angle, focus_dist=c.focus_dist,
+                  samples_per_pixel=c.samples_per_pixel, max_depth=c.max_depth)
+    if isinstance(scene.sky, ConstantSky):
+        sky = {"type": "constant", "color": list(scene.sky.color)}
+    else:
+        sky = {"type": "gradient", "bottom": list(scene.sky.bottom), "top": list(scene.sky.top)}
+    spheres = [{"center": list(s.center), "radius": s.radius, "material": _material_to_dict(s.material)}
+               for s in scene.spheres]
+    return {"format": FORMAT, "camera": camera, "sky": sky, "spheres": spheres}
+
+
+# --- files ----------------------------------------------------------------------------------
+
+
+def _reject_constant(name: str):
+    raise SceneError(f"{name} is not a number JSON allows (NaN and Infinity are not valid)")
+
+
+def load_scene(path: str | os.PathLike) -> Scene:
+    """Read a scene file; ``SceneError`` for a missing, unreadable or invalid one."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"{path}: no such scene file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise SceneError(f"{path}: cannot read scene file ({err})") from None
+    return scene_from_json(text, source=str(path))
+
+
+def scene_from_json(text: str, source: str = "<scene>") -> Scene:
+    try:
+        obj = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as err:
+        raise SceneError(f"{source}: malformed JSON at line {err.lineno} column {err.colno}: {err.msg}") from None
+    return scene_from_dict(obj)
+
+
+def save_scene(scene: Scene, path: str | os.PathLike) -> None:
+    """Write ``scene`` as JSON, atomically: a reader never sees a half-written file."""
+    text = json.dumps(scene_to_dict(scene), indent=1) + "\n"
+    write_atomic(Path(path), text.encode("utf-8"))
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path``, then rename it into place."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+# --- the book's scenes ----------------------------------------------------------------------
+
+
+def builtin_scene(name: str = DEFAULT_SCENE) -> Scene:
+    """One of the book's scenes shipped with raytrace: ``lesson_camera`` (the default),
+    ``lesson_wide``, ``final_cover`` or ``white_furnace``."""
+    if name not in BUILTIN_SCENES:
+        raise SceneError(f"{name}: unknown built-in scene{_suggest(name, BUILTIN_SCENES)}")
+    text = resources.files("raytrace").joinpath("scenes", f"{name}.json").read_text("utf-8")
+    return scene_from_json(text, source=name)
+
+
+def _lesson_spheres() -> tuple[Sphere, ...]:
+    return (
+        Sphere((0.0, -100.5, -1.0), 100.0, Lambertian((0.8, 0.8, 0.0))),
+        Sphere((0.0, 0.0, -1.2), 0.5, Lambertian((0.1, 0.2, 0.5))),
+        Sphere((-1.0, 0.0, -1.0), 0.5, Dielectric(1.5)),
+        Sphere((-1.0, 0.0, -1.0), 0.4, Dielectric(1.0 / 1.5)),  # the air bubble inside the glass
+        Sphere((1.0, 0.0, -1.0), 0.5, Metal((0.8, 0.6, 0.2), 1.0)),
+    )
+
+
+def lesson_camera_scene(**camera) -> Scene:
+    """The camera lesson's scene: ground, blue ball, glass ball with an air bubble, fuzzy metal
+    ball, seen from (3, 3, 2) with ``vfov`` 20. Keyword arguments override camera settings."""
+    settings = CameraSettings(image_width=400, vfov=20.0, lookfrom=(3.0, 3.0, 2.0),
+                              lookat=(0.0, 0.0, -1.0), max_depth=50)
+    return Scene(settings, _lesson_spheres()).with_camera(**camera) if camera else Scene(settings, _lesson_spheres())
+
+
+def lesson_wide_scene(**camera) -> Scene:
+    """The same balls from (-2, 2, 1) with ``vfov`` 90."""
+    return lesson_camera_scene(vfov=90.0, lookfrom=(-2.0, 2.0, 1.0), **camera)
+
+
+def white_furnace_scene(albedo: float = 0.5, **camera) -> Scene:
+    """One grey Lambertian ball under a constant white sky: every pixel on the ball converges to
+    exactly ``albedo`` (each bounce keeps that fraction and every path ends in the sky)."""
+    settings = CameraSettings(image_width=200, aspect_ratio=1.0, vfov=40.0, lookfrom=(0.0, 0.0, 4.0),
+                              lookat=(0.0, 0.0, 0.0), max_depth=50)
+    scene = Scene(settings, (Sphere((0.0, 0.0, 0.0), 1.0, Lambertian((albedo,) * 3)),), ConstantSky())
+    return scene.with_camera(**camera) if camera else scene
+
+
+def final_cover_scene(seed: int = 0, **camera) -> Scene:
+    """A fresh draw of the book's closing scene (the shipped ``final_cover`` is the book's own
+    draw): a grey ground, a grid of small random balls and three big ones."""
+    rng = np.random.default_rng(seed)
+    spheres = [Sphere((0.0, -1000.0, 0.0), 1000.0, Lambertian((0.5, 0.5, 0.5)))]
+    for a in range(-11, 11):
+        for b in range(-11, 11):
+            choose_mat = rng.random()
+            center = (a + 0.9 * rng.random(), 0.2, b + 0.9 * rng.random())
+            if math.dist(center, (4.0, 0.2, 0.0)) <= 0.9:
+                continue
+            if choose_mat < 0.8:
+                material = Lambertian(tuple(float(x) for x in rng.random(3) * rng.random(3)))
+            elif choose_mat < 0.95:
+                material = Metal(tuple(float(x) for x in rng.uniform(0.5, 1.0, 3)), float(rng.uniform(0, 0.5)))
+            else:
+                material = Dielectric(1.5)
+            spheres.append(Sphere(center, 0.2, material))
+    spheres += [
+        Sphere((0.0, 1.0, 0.0), 1.0, Dielectric(1.5)),
+        Sphere((-4.0, 1.0, 0.0), 1.0, Lambertian((0.4, 0.2, 0.1))),
+        Sphere((4.0, 1.0, 0.0), 1.0, Metal((0.7, 0.6, 0.5), 0.0)),
+    ]
+    settings = CameraSettings(image_width=400, vfov=20.0, lookfrom=(13.0, 2.0, 3.0), lookat=(0.0, 0.0, 0.0),
+                              defocus_angle=0.6, focus_dist=10.0, max_depth=50)
+    scene = Scene(settings, tuple(spheres))
+    return scene.with_camera(**camera) if camera else scene
+
+
+__all__ = [
+    "BUILTIN_SCENES", "DEFAULT_SCENE", "FORMAT", "CameraSettings", "ConstantSky", "Dielectric",
+    "GradientSky", "Lambertian", "Metal", "Scene", "SceneError", "Sphere", "builtin_scene",
+    "final_cover_scene", "lesson_camera_scene", "lesson_wide_scene", "load_scene", "save_scene",
+    "scene_from_dict", "scene_from_json", "scene_to_dict", "white_furnace_scene", "write_atomic",
+]

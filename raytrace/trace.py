@@ -1,0 +1,97 @@
+"""``ray_color``: the colour one ray brings back, as the book computes it.
+
+The book's ``ray_color`` recurses: a hit that scatters returns ``attenuation × ray_color(scattered,
+depth - 1)``; a miss returns the sky; at depth 0 the path returns black. The product of
+attenuations is all the recursion carries, so it becomes a loop over bounces with a
+``throughput``, the bounces left, and the key.
+
+``bounce`` is one step of that loop for one path. It is the whole per-ray physics: this module's
+readable ``ray_color`` loops over it, and the fast wavefront in ``render`` runs it for thousands of
+paths at once; both therefore compute exactly the same thing.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .material import scatter
+from .ray import Ray
+from .sky import sky_color
+from .sphere import hit_spheres
+from .world import World
+
+
+class Path(NamedTuple):
+    """A light path being traced backwards from the camera.
+
+    ``ray``: the current segment; ``left``: the sphere it starts on (-1 for a camera ray);
+    ``throughput: [3]``: the product of attenuations so far; ``depth``: bounces left.
+    """
+
+    ray: Ray
+    left: jax.Array
+    throughput: jax.Array
+    depth: jax.Array
+
+
+def camera_path(ray: Ray, max_depth) -> Path:
+    """A fresh path for a camera ray."""
+    return Path(ray, jnp.int32(-1), jnp.ones_like(ray.direction), jnp.asarray(max_depth, jnp.int32))
+
+
+def bounce(world: World, key: jax.Array, path: Path) -> tuple[Path, jax.Array, jax.Array]:
+    """Trace one segment: ``(next_path, radiance, done)``.
+
+    ``radiance: [3]`` is what the path gathered this step (the sky times the throughput on a
+    miss, else 0); ``done`` is True when the path ended (missed, was absorbed, or ran out of
+    depth). The caller must not bounce a path with ``depth <= 0``.
+    """
+    rec = hit_spheres(world.spheres, path.ray, path.left)
+    sky = path.throughput * sky_color(world.sky, path.ray.direction)
+    out = scatter(key, world.materials, path.ray.direction, rec, world.kinds)
+    depth = path.depth - 1
+    done = ~rec.hit | ~out.scattered | (depth <= 0)
+    radiance = jnp.where(rec.hit, jnp.zeros_like(sky), sky)
+    next_path = Path(Ray(rec.p, out.direction), rec.index, path.throughput * out.attenuation, depth)
+    return next_path, radiance, done
+
+
+def ray_color(world: World, key: jax.Array, ray: Ray, max_depth: int) -> jax.Array:
+    """The radiance ``[3]`` along one camera ray, up to ``max_depth`` segments.
+
+    Bounce ``b`` draws its random numbers from ``fold_in(key, b)``, so no key is used twice.
+    """
+
+    def keep_going(state):
+        _, _, done, _ = state
+        return ~done
+
+    def step(state):
+        path, radiance, _, b = state
+        path, gathered, done = bounce(world, jax.random.fold_in(key, b), path)
+        return path, radiance + gathered, done, b + 1
+
+    path = camera_path(ray, max_depth)
+    start = (path, jnp.zeros_like(ray.direction), path.depth <= 0, jnp.int32(0))
+    _, radiance, _, _ = jax.lax.while_loop(keep_going, step, start)
+    return radiance
+
+
+
+
+def sample_keys(key: jax.Array, pixel, sample) -> tuple[jax.Array, jax.Array]:
+    """The keys of one sample of one pixel: ``(k_camera, k_path)``.
+
+    Folding in the pixel and the sample number gives every sample its own independent stream,
+    whatever order (or machine) computes it in: the readable per-ray renderer and the wavefront
+    draw exactly the same numbers for the same sample.
+    """
+    k_sample = jax.random.fold_in(jax.random.fold_in(key, pixel), sample)
+    k_camera, k_path = jax.random.split(k_sample)
+    return k_camera, k_path
+
+
+__all__ = ["Path", "bounce", "camera_path", "ray_color", "sample_keys"]

@@ -1,0 +1,135 @@
+"""From a host :class:`~raytrace.scene.Scene` to the arrays a jitted kernel traces.
+
+``prepare`` does in float64, on the host, the one step float32 cannot: it moves the scene into the
+camera's own frame (origin at ``lookfrom``, axes ``u, v, w``). A scene a million units from the
+origin then reaches the kernel as small numbers, a narrow field of view keeps its digits because a
+camera ray's direction is ``(x, y, -focus_dist)`` with no mixing of axes, and a ``vup`` nearly
+parallel to the view is resolved in float64. Rigid motions change nothing physical: only the sky
+needs to know where the world's "up" went, and it is told.
+
+What the kernel must know statically (the material kinds present, whether defocus is on, array
+sizes) is kept apart from the traced floats, so moving the camera or recolouring a ball never
+recompiles, and an absent material costs nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .camera import Camera, initialize
+from .material import DIELECTRIC, LAMBERTIAN, METAL, Materials
+from .scene import CameraSettings, ConstantSky, Dielectric, Lambertian, Metal, Scene
+from .sky import Sky
+from .sphere import Spheres
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class World:
+    """Everything a ray can meet. ``kinds`` (static): which of lambertian, metal, dielectric occur."""
+
+    spheres: Spheres
+    materials: Materials
+    sky: Sky
+    kinds: tuple[bool, bool, bool] = dataclasses.field(metadata=dict(static=True))
+
+
+def camera_from_settings(settings: CameraSettings) -> Camera:
+    """The camera ``initialize`` derives from a scene's settings, computed in float64 on the host
+    (NumPy leaves), so ``prepare`` can move it to the camera frame without losing digits."""
+    with jax.enable_x64(True):
+        camera = initialize(
+            image_width=settings.image_width,
+            image_height=settings.image_height,
+            vfov=np.float64(settings.vfov),
+            lookfrom=np.asarray(settings.lookfrom, np.float64),
+            lookat=np.asarray(settings.lookat, np.float64),
+            vup=np.asarray(settings.vup, np.float64),
+            defocus_angle=np.float64(settings.defocus_angle),
+            focus_dist=np.float64(settings.focus_dist),
+        )
+        return jax.tree.map(lambda x: np.asarray(x, np.float64), camera)
+
+
+def _host_arrays(scene: Scene):
+    centers = np.array([s.center for s in scene.spheres], np.float64).reshape(-1, 3)
+    radii = np.array([s.radius for s in scene.spheres], np.float64)
+    kind = np.zeros(len(scene.spheres), np.int32)
+    albedo = np.zeros((len(scene.spheres), 3), np.float64)
+    fuzz = np.zeros(len(scene.spheres), np.float64)
+    ri = np.ones(len(scene.spheres), np.float64)
+    for n, s in enumerate(scene.spheres):
+        m = s.material
+        if isinstance(m, Lambertian):
+            kind[n], albedo[n] = LAMBERTIAN, m.albedo
+        elif isinstance(m, Metal):
+            kind[n], albedo[n], fuzz[n] = METAL, m.albedo, min(m.fuzz, 1.0)
+        elif isinstance(m, Dielectric):
+            kind[n], ri[n] = DIELECTRIC, m.refraction_index
+        else:
+            raise TypeError(f"spheres[{n}].material: unknown material {m!r}")
+    if isinstance(scene.sky, ConstantSky):
+        bottom = top = np.asarray(scene.sky.color, np.float64)
+    else:
+        bottom, top = np.asarray(scene.sky.bottom, np.float64), np.asarray(scene.sky.top, np.float64)
+    return centers, radii, kind, albedo, fuzz, ri, bottom, top
+
+
+def prepare(scene: Scene, camera: Camera | None = None, *, dtype=jnp.float32) -> tuple[Camera, World]:
+    """``(camera, world)`` in the camera's frame, as ``dtype`` arrays ready for ``render``.
+
+    ``camera`` defaults to the scene's own settings (computed in float64). It may carry leading
+    batch axes (a stack of cameras for ``render_batch``): then every sphere array gets them too,
+    one camera frame each. The camera's leaves must be concrete (this runs on the host).
+    """
+    if camera is None:
+        camera = camera_from_settings(scene.camera)
+    cam = jax.tree.map(lambda x: np.asarray(x, np.float64), camera)
+    rotation = np.stack([cam.u, cam.v, cam.w], axis=-2)  # [..., 3, 3]: rows u, v, w
+    # Re-orthonormalise a float32 camera's basis so the change of frame is a rigid motion.
+    q, r = np.linalg.qr(np.swapaxes(rotation, -1, -2))
+    rotation = np.swapaxes(q * np.sign(np.diagonal(r, axis1=-2, axis2=-1))[..., None, :], -1, -2)
+    origin = cam.center
+
+    def vector(x):
+        return np.einsum("...ij,...j->...i", rotation, x)
+
+    centers, radii, kind, albedo, fuzz, ri, bottom, top = _host_arrays(scene)
+    batch = origin.shape[:-1]
+    local_centers = np.einsum("...ij,...nj->...ni", rotation, centers - origin[..., None, :])
+
+    def cast(x):
+        return jnp.asarray(x, dtype)
+
+    def broadcast(x):
+        return cast(np.broadcast_to(x, batch + x.shape))
+
+    kernel_camera = dataclasses.replace(
+        camera,
+        center=cast(np.zeros_like(origin)),
+        pixel00_loc=cast(vector(cam.pixel00_loc - origin)),
+        pixel_delta_u=cast(vector(cam.pixel_delta_u)),
+        pixel_delta_v=cast(vector(cam.pixel_delta_v)),
+        u=cast(vector(cam.u)),
+        v=cast(vector(cam.v)),
+        w=cast(vector(cam.w)),
+        defocus_disk_u=cast(vector(cam.defocus_disk_u)),
+        defocus_disk_v=cast(vector(cam.defocus_disk_v)),
+    )
+    world = World(
+        spheres=Spheres(cast(local_centers), broadcast(radii)),
+        materials=Materials(
+            jnp.asarray(np.broadcast_to(kind, batch + kind.shape)), broadcast(albedo), broadcast(fuzz),
+            broadcast(ri)
+        ),
+        sky=Sky(broadcast(bottom), broadcast(top), cast(rotation[..., :, 1])),
+        kinds=tuple(bool(np.any(kind == k)) for k in (LAMBERTIAN, METAL, DIELECTRIC)),
+    )
+    return kernel_camera, world
+
+
+__all__ = ["World", "camera_from_settings", "prepare"]
