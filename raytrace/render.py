@@ -42,7 +42,7 @@ class Wavefront(NamedTuple):
 
     sample: jax.Array  # [lanes] int32: which sample each lane traces (>= total: idle)
     path: Path  # [lanes] paths
-    k_path: jax.Array  # [lanes] keys of the paths' bounces
+    k_path: jax.Array  # [lanes, ...] raw key data of the paths' bounces (see _start_paths)
     bounces: jax.Array  # [lanes] int32: segments traced so far on this path
     next_sample: jax.Array  # int32: the first sample not yet started
     finished: jax.Array  # int32: samples completed
@@ -58,7 +58,9 @@ def _start_paths(camera: Camera, key, sample, max_depth):
     ray = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
         camera, k_camera, pixel % camera.image_width, pixel // camera.image_width
     )
-    return jax.vmap(camera_path, in_axes=(0, None))(ray, max_depth), k_path
+    # Carried as raw key data: a key array inside jnp.where would count as used by the
+    # key-reuse checker, though each lane's key is only ever folded, never drawn from.
+    return jax.vmap(camera_path, in_axes=(0, None))(ray, max_depth), jax.random.key_data(k_path)
 
 
 def _select(mask, a, b):
@@ -85,7 +87,8 @@ def _init(camera: Camera, world: World, key, spp, max_depth, lanes: int) -> Wave
 def _step(camera: Camera, world: World, key, total, max_depth, state: Wavefront) -> Wavefront:
     n_pixels = camera.image_width * camera.image_height
     active = state.sample < total
-    keys = jax.vmap(jax.random.fold_in)(state.k_path, state.bounces)
+    k_path = jax.random.wrap_key_data(state.k_path, impl=jax.random.key_impl(key))
+    keys = jax.vmap(jax.random.fold_in)(k_path, state.bounces)
     path, radiance, done = jax.vmap(bounce, in_axes=(None, 0, 0))(world, keys, state.path)
     target = jnp.where(active, state.sample % n_pixels, n_pixels)  # idle lanes: out of range
     image = state.image.at[target].add(radiance, mode="drop")
@@ -97,7 +100,7 @@ def _step(camera: Camera, world: World, key, total, max_depth, state: Wavefront)
     return Wavefront(
         sample=jnp.where(refill, jnp.minimum(new_sample, total), state.sample),
         path=_select(refill, fresh, path),
-        k_path=jnp.where(refill, fresh_keys, state.k_path),
+        k_path=_select(refill, fresh_keys, state.k_path),
         bounces=jnp.where(refill, 0, state.bounces + 1),
         next_sample=jnp.minimum(state.next_sample + jnp.sum(refill, dtype=jnp.int32), total),
         finished=state.finished + jnp.sum(ended, dtype=jnp.int32),

@@ -1,0 +1,343 @@
+"""The command line: ``raytrace render [SCENE] [flags]``.
+
+Argument parsing, validation and exit codes only; the work is done by library functions
+(``scene.builtin_scene``/``load_scene``, ``Scene.with_camera``, ``render.render_with_stats``,
+``image.save_png``/``save_linear``). Exit status: 0 done, 2 bad input (one line on stderr, nothing
+written), 1 an output could not be written, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import math
+import os
+import re
+import sys
+from pathlib import Path
+
+import jax
+
+from . import __version__
+from .image import save_linear, save_png
+from .render import render_with_stats
+from .scene import BUILTIN_SCENES, DEFAULT_SCENE, Scene, SceneError, builtin_scene, load_scene
+
+COMMANDS = ("render",)
+RESERVED = ("bench", "batch", "stress", "grade")  # names kept for commands still to come
+PRECISIONS = ("float32", "float64")
+
+# Camera flags and the scene keys (``camera.<key>``) they set.
+CAMERA_FLAGS = {
+    "--spp": "samples_per_pixel",
+    "--max-depth": "max_depth",
+    "--width": "image_width",
+    "--lookfrom": "lookfrom",
+    "--lookat": "lookat",
+    "--vup": "vup",
+    "--vfov": "vfov",
+    "--defocus-angle": "defocus_angle",
+    "--focus-dist": "focus_dist",
+}
+INT_FLAGS = {"--spp", "--max-depth", "--width"}
+VECTOR_FLAGS = ("--lookfrom", "--lookat", "--vup")
+_NEGATIVE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)  # a value, not a flag
+
+
+class UsageError(Exception):
+    """Bad input: reported as one ``raytrace: error: ...`` line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors: one line, no usage dump
+        raise UsageError(message.removeprefix("argument "))
+
+
+def _near(word: str, choices) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]}?" if close else ""
+
+
+def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
+    parser = _Parser(prog="raytrace", description="Ray Tracing in One Weekend, in JAX.",
+                     allow_abbrev=False)
+    parser.add_argument("--version", action="version", version=f"raytrace {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+    render = commands.add_parser(
+        "render", allow_abbrev=False, help="render a scene to a PNG and/or a linear .npy",
+        description="Render a built-in scene or a scene file. Defaults come from the scene; "
+        "flags override them. Vectors are X,Y,Z (write --lookfrom=-2,2,1 for a leading minus).",
+    )
+    render.add_argument("scene", nargs="?", default=DEFAULT_SCENE, metavar="SCENE",
+                        help=f"a built-in scene ({', '.join(BUILTIN_SCENES)}; default "
+                        f"{DEFAULT_SCENE}) or a scene file")
+    render.add_argument("--spp", metavar="N", help="samples per pixel")
+    render.add_argument("--max-depth", metavar="D", help="ray bounces before a path returns black")
+    render.add_argument("--seed", metavar="S", default="0", help="PRNG seed, 0 <= S < 2^32 (0)")
+    render.add_argument("--width", metavar="W", help="image width; the scene's aspect ratio is kept")
+    render.add_argument("--out", metavar="FILE.png",
+                        help="the gamma-corrected PNG (default: <scene name>.png, unless only "
+                        "--linear-out is given)")
+    render.add_argument("--linear-out", metavar="FILE.npy",
+                        help="the linear float32 (H, W, 3) per-pixel average, row 0 the top")
+    render.add_argument("--lookfrom", metavar="X,Y,Z", help="camera position")
+    render.add_argument("--lookat", metavar="X,Y,Z", help="the point the camera looks at")
+    render.add_argument("--vup", metavar="X,Y,Z", help="the camera's 'up' direction")
+    render.add_argument("--vfov", metavar="DEG", help="vertical field of view, degrees")
+    render.add_argument("--defocus-angle", metavar="DEG", help="defocus cone angle, degrees")
+    render.add_argument("--focus-dist", metavar="D", help="distance to the plane of focus")
+    render.add_argument("--precision", default="float32", metavar="|".join(PRECISIONS),
+                        help="float type traced by the kernel (float32)")
+    render.add_argument("--progress", action="store_true",
+                        help="report progress on stderr (on by default when it is a terminal)")
+    return parser, render
+
+
+def _join_negative_values(argv: list[str], parser: argparse.ArgumentParser) -> list[str]:
+    """``--lookfrom -2,2,1`` as ``--lookfrom=-2,2,1``: argparse takes ``-2,2,1`` for a flag."""
+    takes_value = {s for a in parser._actions if a.nargs is None for s in a.option_strings}
+    out: list[str] = []
+    for arg in argv:
+        if out and out[-1] in takes_value and _NEGATIVE.match(arg):
+            out[-1] = f"{out[-1]}={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
+def _parse(argv: list[str]) -> argparse.Namespace | int:
+    parser, render = _build_parser()
+    if not argv:
+        raise UsageError(f"missing command ({', '.join(COMMANDS)}); see raytrace --help")
+    first = argv[0]
+    if first in RESERVED:
+        raise UsageError(f"{first}: command not available yet (available: {', '.join(COMMANDS)})")
+    if first not in COMMANDS and not first.startswith("-"):
+        raise UsageError(f"{first}: unknown command{_near(first, COMMANDS)}")
+    flag = first.split("=", 1)[0]
+    if flag in render._option_string_actions and flag not in parser._option_string_actions:
+        raise UsageError(f"{flag}: flags go after the command (raytrace render {flag} ...)")
+    try:
+        args, extras = parser.parse_known_args(_join_negative_values(argv, render))
+    except SystemExit as done:  # --help, --version
+        return done.code or 0
+    if extras:
+        word = extras[0]
+        if not word.startswith("-"):
+            raise UsageError(f"unexpected argument {word!r}")
+        options = render._option_string_actions if args.command else parser._option_string_actions
+        flag = word.split("=", 1)[0]
+        raise UsageError(f"{flag}: unknown flag{_near(flag, options)}")
+    if args.command is None:
+        raise UsageError(f"missing command ({', '.join(COMMANDS)}); see raytrace --help")
+    return args
+
+
+# --- flag values ------------------------------------------------------------------------------
+
+
+def _number(flag: str, text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise UsageError(f"{flag}: expected a number, got {text!r}") from None
+
+
+def _whole(flag: str, text: str) -> int | float:
+    """An int, or a float for the scene's checks to reject (``2.5``) or accept (``1e3``)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        raise UsageError(f"{flag}: expected a whole number, got {text!r}") from None
+
+
+def _vector(flag: str, text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(x) for x in values):
+        raise UsageError(f"{flag}: expected 3 finite numbers X,Y,Z, got {text!r}")
+    return values
+
+
+def _seed(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        seed = -1
+    if not 0 <= seed < 2**32:  # jax.random.key keeps 32 bits: larger seeds would collide
+        raise UsageError(f"--seed: expected a whole number in [0, 2^32), got {text!r}")
+    return seed
+
+
+def _camera_changes(args: argparse.Namespace) -> dict[str, tuple[str, object]]:
+    """``{scene key: (flag, value)}`` for every camera flag given."""
+    changes = {}
+    for flag, key in CAMERA_FLAGS.items():
+        text = getattr(args, flag[2:].replace("-", "_"))
+        if text is None:
+            continue
+        if flag in VECTOR_FLAGS:
+            value = _vector(flag, text)
+        elif flag in INT_FLAGS:
+            value = _whole(flag, text)
+        else:
+            value = _number(flag, text)
+        changes[key] = (flag, value)
+    return changes
+
+
+def _apply(scene: Scene, changes: dict[str, tuple[str, object]]) -> Scene:
+    """``scene.with_camera`` with the given changes; its errors say which flag is at fault."""
+    try:
+        return scene.with_camera(**{key: value for key, (_, value) in changes.items()})
+    except SceneError as err:
+        message = str(err)
+        match = re.match(r"camera\.(\w+): (.*)", message)
+        if match and match.group(1) in changes:
+            raise UsageError(f"{changes[match.group(1)][0]}: {match.group(2)}") from None
+        # A relation (lookat == lookfrom, vup parallel to the view) broken by the flags given.
+        culprits = [flag for flag, _ in changes.values() if flag in VECTOR_FLAGS]
+        raise UsageError(f"{'/'.join(culprits)}: {message}" if culprits else message) from None
+
+
+def _load(name: str) -> tuple[Scene, str]:
+    """The scene and its name: a built-in one, or a file (its stem names it)."""
+    path = Path(name)
+    if os.sep in name or (os.altsep and os.altsep in name) or name.endswith(".json") or path.is_file():
+        try:
+            return load_scene(path), path.stem
+        except SceneError as err:
+            message = str(err)
+            raise UsageError(message if message.startswith(str(path)) else f"{path}: {message}") from None
+    try:
+        return builtin_scene(name), name
+    except SceneError as err:
+        raise UsageError(str(err)) from None
+
+
+def _check_output(flag: str, path: Path) -> None:
+    folder = path.parent
+    if not folder.is_dir():
+        raise UsageError(f"{flag}: folder {str(folder)!r} does not exist (for {str(path)!r})")
+    if path.is_dir():
+        raise UsageError(f"{flag}: {str(path)!r} is a folder")
+    if not os.access(folder, os.W_OK):
+        raise UsageError(f"{flag}: cannot write in folder {str(folder)!r}")
+
+
+def _per_second(rate: float, what: str) -> str:
+    """``850 rays/s``, ``12.3 k rays/s``, ``0.85 M rays/s``."""
+    if not rate < 1e5:  # also nan
+        return f"{rate / 1e6:.2f} M {what}/s"
+    return f"{rate / 1e3:.1f} k {what}/s" if rate >= 1e3 else f"{rate:.0f} {what}/s"
+
+
+# --- progress ---------------------------------------------------------------------------------
+
+
+class _Progress:
+    """``progress(samples_done, samples_total, seconds)`` on a stream: rewritten in place with
+    ``\\r`` on a terminal, one line per update otherwise."""
+
+    def __init__(self, stream):
+        self.stream = stream
+        self.in_place = stream.isatty()
+        self.width = 0
+
+    def __call__(self, done: int, total: int, seconds: float) -> None:
+        rate = done / seconds if seconds > 0 else 0.0
+        left = f"{(total - done) / rate:.1f} s left" if rate > 0 else "time left unknown"
+        line = (f"render: {done}/{total} samples ({100 * done // total}%), "
+                f"{_per_second(rate, 'camera rays')}, {left}")
+        if self.in_place:
+            self.stream.write("\r" + line.ljust(self.width) + ("\n" if done >= total else ""))
+            self.width = len(line)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+# --- the command ------------------------------------------------------------------------------
+
+
+def _render(args: argparse.Namespace) -> int:
+    scene, name = _load(args.scene)
+    scene = _apply(scene, _camera_changes(args))
+    seed = _seed(args.seed)
+    if args.precision not in PRECISIONS:
+        raise UsageError(f"--precision: must be {' or '.join(PRECISIONS)}, got "
+                         f"{args.precision!r}{_near(args.precision, PRECISIONS)}")
+    outputs = []  # (flag, path, writer)
+    if args.out is not None or args.linear_out is None:
+        outputs.append(("--out", Path(args.out if args.out is not None else f"{name}.png"), save_png))
+    if args.linear_out is not None:
+        outputs.append(("--linear-out", Path(args.linear_out), save_linear))
+    for flag, path, _ in outputs:
+        _check_output(flag, path)
+    if len(outputs) == 2 and outputs[0][1].resolve() == outputs[1][1].resolve():
+        raise UsageError("--linear-out: same file as --out")
+
+    camera = scene.camera
+    progress = _Progress(sys.stderr) if args.progress or sys.stderr.isatty() else None
+    try:
+        image, stats = render_with_stats(
+            None, scene, jax.random.key(seed), camera.samples_per_pixel, camera.max_depth,
+            precision=args.precision, progress=progress,
+        )
+    except ValueError as err:  # a render the library refuses (e.g. over 2^31 samples)
+        raise UsageError(str(err)) from None
+    except KeyboardInterrupt:
+        if progress is not None and progress.in_place and progress.width:
+            sys.stderr.write("\n")  # end the progress line the message would overwrite
+        raise
+
+    written: list[Path] = []
+    try:
+        for flag, path, save in outputs:
+            save(image, path)
+            written.append(path)
+    except (OSError, ValueError) as err:
+        _remove(written)
+        print(f"raytrace: error: cannot write {str(path)!r}: {err}", file=sys.stderr)
+        return 1
+    except BaseException:  # interrupted between two files: leave neither
+        _remove(written)
+        raise
+    print(f"wrote {' and '.join(str(p) for p in written)} ({camera.image_width}x"
+          f"{camera.image_height}, {camera.samples_per_pixel} spp, {stats.seconds:.2f} s, "
+          f"{_per_second(stats.rays_per_second, 'rays')})")
+    return 0
+
+
+def _remove(paths: list[Path]) -> None:
+    for path in paths:
+        try:
+            path.unlink()
+        except OSError:
+            pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        args = _parse(argv)
+        if isinstance(args, int):
+            return args
+        return _render(args)
+    except UsageError as err:
+        print(f"raytrace: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("raytrace: interrupted; nothing written", file=sys.stderr)
+        return 130
+
+
+__all__ = ["main"]

@@ -1,0 +1,27 @@
+"""Shared test set-up: key-reuse checking on, a deterministic hypothesis profile, a key fixture."""
+
+import os
+
+import jax
+import pytest
+
+jax.config.update("jax_debug_key_reuse", True)
+
+try:
+    from hypothesis import HealthCheck, settings
+
+    settings.register_profile(
+        "raytrace",
+        deadline=None,  # jit compilation breaks any deadline
+        derandomize=True,
+        max_examples=int(os.environ.get("HYPOTHESIS_MAX_EXAMPLES", "40")),
+        suppress_health_check=[HealthCheck.too_slow],
+    )
+    settings.load_profile("raytrace")
+except ImportError:  # pragma: no cover - hypothesis is in the test extra
+    pass
+
+
+@pytest.fixture
+def key():
+    return jax.random.key(20261213)

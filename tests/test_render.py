@@ -1,0 +1,223 @@
+"""The renderer against analytic answers, the book's model, and its own promises."""
+
+import importlib
+import json
+import math
+import subprocess
+import sys
+
+import chex
+import jax
+import numpy as np
+import pytest
+from rtiow_reference import render_reference
+
+import raytrace as rt
+from raytrace.scene import Lambertian, Scene, Sphere, scene_to_dict
+
+render_module = importlib.import_module("raytrace.render")
+
+
+def furnace(width=48, albedo=0.5, distance=4.0, vfov=40.0):
+    return rt.scene.white_furnace_scene(albedo, image_width=width, lookfrom=(0.0, 0.0, distance),
+                                        vfov=vfov)
+
+
+def test_white_furnace_ball_is_exactly_its_albedo(key):
+    scene = furnace()
+    image = np.asarray(rt.render(None, scene, key, 16, 50))
+    height, width = image.shape[:2]
+    # Angular radius of the ball and its image radius in pixels (the viewport is 2 tan(vfov/2) high).
+    alpha = math.asin(1.0 / 4.0)
+    radius_px = math.tan(alpha) / (2 * math.tan(math.radians(40.0) / 2) / height)
+    jj, ii = np.mgrid[0:height, 0:width]
+    dist = np.hypot(ii + 0.5 - width / 2, jj + 0.5 - height / 2)
+    inside = dist < radius_px - 1.0
+    outside = dist > radius_px + 1.0
+    np.testing.assert_allclose(image[inside], 0.5, atol=1e-6)
+    np.testing.assert_allclose(image[outside], 1.0, atol=1e-6)
+    # The summed darkening is half the disk's area in pixels, up to edge noise.
+    darkening = float(np.sum(1.0 - image[..., 0]))
+    assert darkening == pytest.approx(0.5 * math.pi * radius_px**2, rel=0.02)
+
+
+def test_sky_only_image_equals_gradient_formula(key):
+    # One tiny ball behind the camera: every camera ray sees the sky.
+    settings = rt.CameraSettings(image_width=32, aspect_ratio=16 / 9, vfov=70.0,
+                                 lookfrom=(0.0, 0.0, 0.0), lookat=(0.3, 0.4, -1.0), max_depth=5)
+    scene = Scene(settings, (Sphere((0.0, 0.0, 50.0), 0.1, Lambertian((0.5, 0.5, 0.5))),))
+    image = np.asarray(rt.render(None, scene, key, 64, 5))
+    # Independent float64 expectation: average the formula over a 16x16 grid inside each pixel.
+    cam = rt.camera_from_settings(settings)
+    sub = (np.arange(16) + 0.5) / 16 - 0.5
+    h, w = settings.image_height, settings.image_width
+    jj, ii, sy, sx = np.meshgrid(np.arange(h), np.arange(w), sub, sub, indexing="ij")
+    points = (cam.pixel00_loc + (ii + sx)[..., None] * cam.pixel_delta_u
+              + (jj + sy)[..., None] * cam.pixel_delta_v)
+    d = points - cam.center
+    a = 0.5 * (d[..., 1] / np.linalg.norm(d, axis=-1) + 1)
+    expected = (1 - a)[..., None] * np.array([1.0, 1.0, 1.0]) + a[..., None] * np.array([0.5, 0.7, 1.0])
+    expected = expected.mean(axis=(2, 3))
+    np.testing.assert_allclose(image, expected, atol=2e-3)
+
+
+def test_same_key_same_image_bit_for_bit_and_seeds_independent():
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=40)
+    a = np.asarray(rt.render(None, scene, jax.random.key(1), 4, 20))
+    b = np.asarray(rt.render(None, scene, jax.random.key(1), 4, 20))
+    c = np.asarray(rt.render(None, scene, jax.random.key(2), 4, 20))
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+    # Independent noise: residuals of two seeds around a converged mean are uncorrelated.
+    mean = np.asarray(rt.render(None, scene, jax.random.key(3), 64, 20))
+    ra, rc = (a - mean).ravel(), (c - mean).ravel()
+    assert abs(np.corrcoef(ra, rc)[0, 1]) < 0.1
+
+
+def test_wavefront_equals_readable_per_ray_renderer(key):
+    scene = rt.builtin_scene("lesson_wide").with_camera(image_width=24)
+    fast = np.asarray(rt.render(None, scene, key, 3, 30))
+    readable = np.asarray(rt.render_per_ray(None, scene, key, 3, 30))
+    np.testing.assert_allclose(fast, readable, atol=1e-5)
+
+
+def test_lane_count_does_not_change_the_samples(key):
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=20)
+    a = np.asarray(rt.render(None, scene, key, 3, 20, lanes=64))
+    b = np.asarray(rt.render(None, scene, key, 3, 20, lanes=1000))
+    np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+def test_jit_and_no_jit_agree(key):
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=6)
+    fast = np.asarray(rt.render(None, scene, key, 2, 4, lanes=32))
+    with jax.disable_jit():
+        slow = np.asarray(rt.render(None, scene, key, 2, 4, lanes=32))
+    np.testing.assert_allclose(fast, slow, atol=1e-5)
+
+
+def _runs(scene, precision, seeds, spp, depth):
+    return np.stack([np.asarray(rt.render(None, scene, jax.random.key(s), spp, depth,
+                                          precision=precision), np.float64) for s in seeds])
+
+
+def _two_sample_block_z(a, b, block=4):
+    """z-scores of 4x4-block means of two stacks of independent renders ``[runs, H, W, 3]``."""
+    h, w = (s - s % block for s in a.shape[1:3])
+
+    def blocks(x):
+        return x[:, :h, :w].reshape(x.shape[0], h // block, block, w // block, block, 3).mean(axis=(2, 4))
+
+    ba, bb = blocks(a), blocks(b)
+    var = ba.var(axis=0, ddof=1) / len(ba) + bb.var(axis=0, ddof=1) / len(bb)
+    return (ba.mean(axis=0) - bb.mean(axis=0)) / np.sqrt(np.maximum(var, 1e-12))
+
+
+def test_float32_and_float64_agree_within_noise():
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=32)
+    a = _runs(scene, "float32", range(6), 16, 20)
+    b = _runs(scene, "float64", range(100, 106), 16, 20)
+    z = _two_sample_block_z(a, b)
+    z = z[np.isfinite(z)]
+    assert np.mean(z**2) < 2.0, f"mean z^2 = {np.mean(z**2):.2f}"
+    assert np.max(np.abs(z)) < 6.0
+
+
+def test_render_returns_linear_float32_image(key):
+    scene = rt.builtin_scene("white_furnace").with_camera(image_width=10)
+    image = rt.render(None, scene, key, 1, 3)
+    chex.assert_shape(image, (10, 10, 3))
+    assert image.dtype == np.float32
+    chex.assert_tree_all_finite(image)
+
+
+def test_moving_the_camera_or_recolouring_never_recompiles():
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=16)
+    rt.render(None, scene, jax.random.key(0), 2, 5)
+    compiled = render_module._advance._cache_size(), render_module._start._cache_size()
+    moved = scene.with_camera(lookfrom=(-2.0, 1.0, 3.0), vfov=35.0, focus_dist=3.0)
+    recoloured = Scene(scene.camera, (Sphere((0.0, -100.5, -1.0), 90.0, Lambertian((0.2, 0.9, 0.1))),)
+                       + scene.spheres[1:], rt.ConstantSky((0.3, 0.3, 0.3)))
+    for s, seed in ((moved, 1), (recoloured, 2), (scene, 3)):
+        rt.render(None, s, jax.random.key(seed), 3, 7)
+    assert (render_module._advance._cache_size(), render_module._start._cache_size()) == compiled
+
+
+def test_render_batch_matches_single_renders(key):
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=20)
+    cams = [rt.camera_from_settings(scene.with_camera(lookfrom=p).camera)
+            for p in [(3.0, 3.0, 2.0), (-2.0, 2.0, 1.0), (0.0, 1.0, 3.0)]]
+    stacked = jax.tree.map(lambda *x: np.stack(x), *cams)
+    batch = np.asarray(rt.render_batch(stacked, scene, key, 3, 10))
+    assert batch.shape == (3, 11, 20, 3)
+    for b, cam in enumerate(cams):
+        single = np.asarray(rt.render(cam, scene, jax.random.fold_in(key, b), 3, 10))
+        np.testing.assert_allclose(batch[b], single, atol=1e-5)
+
+
+@pytest.mark.parametrize("spp,depth", [(0, 5), (2, 0), (1.5, 5), (True, 5)])
+def test_bad_counts_raise_value_error_naming_the_value(key, spp, depth):
+    scene = rt.builtin_scene("white_furnace").with_camera(image_width=4)
+    with pytest.raises(ValueError, match="samples_per_pixel|max_depth"):
+        rt.render(None, scene, key, spp, depth)
+
+
+def test_bad_precision_is_rejected(key):
+    with pytest.raises(ValueError, match="float16"):
+        rt.render(None, rt.builtin_scene("white_furnace"), key, 1, 1, precision="float16")
+
+
+def test_memory_is_bounded_for_a_full_hd_image(tmp_path):
+    # The state is the lanes in flight plus the image: 1080p stays far below 4 GB.
+    code = (
+        "import resource, jax, raytrace as rt\n"
+        "s = rt.builtin_scene('lesson_camera').with_camera(image_width=1920)\n"
+        "img = rt.render(None, s, jax.random.key(0), 1, 2)\n"
+        "assert img.shape == (1080, 1920, 3)\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    peak_kib = int(out.stdout.split()[-1])
+    assert peak_kib < 1.5 * 1024 * 1024, f"peak RSS {peak_kib / 1024:.0f} MiB"
+
+
+# --- the book's model, statistically ------------------------------------------------------
+
+
+def _block_z(runs, ref_mean, ref_var, spp_ref, block):
+    """z-scores of block means: ours (``runs``: ``[R, H, W, 3]`` independent renders of equal spp)
+    against the reference (mean and variance of its mean), with the per-sample variance pooled
+    from both sides so that a rare event seen by only one of them is weighed fairly."""
+    h, w = (s - s % block for s in runs.shape[1:3])
+
+    def blocks(x):
+        return x[..., :h, :w, :].reshape(x.shape[:-3] + (h // block, block, w // block, block, 3)).mean(
+            axis=(-4, -2))
+
+    n_runs = runs.shape[0]
+    ours = blocks(runs)  # [R, h/b, w/b, 3]
+    var_ours_mean = ours.var(axis=0, ddof=1) / n_runs
+    var_ref_mean = blocks(ref_var) / block**2
+    pooled = 0.5 * (var_ours_mean + var_ref_mean)  # both estimate the same spread when spp match
+    return (ours.mean(axis=0) - blocks(ref_mean)) / np.sqrt(np.maximum(2 * pooled, 1e-12))
+
+
+@pytest.mark.parametrize(
+    "name,width,spp,depth",
+    [("lesson_camera", 48, 256, 50), ("lesson_wide", 48, 256, 50), ("white_furnace", 32, 128, 50),
+     ("final_cover", 40, 48, 50)],
+)
+def test_converged_image_matches_the_books_renderer(name, width, spp, depth):
+    scene = rt.builtin_scene(name).with_camera(image_width=width)
+    ref_mean, ref_var = render_reference(scene_to_dict(scene), spp, depth, seed=11)
+    runs = np.stack([np.asarray(rt.render(None, scene, jax.random.key(seed), spp // 4, depth), np.float64)
+                     for seed in range(4)])
+    z = _block_z(runs, ref_mean, ref_var, spp, block=4)
+    z = z[np.isfinite(z)]
+    assert np.mean(z**2) < 1.6, f"mean z^2 = {np.mean(z**2):.2f}"
+    assert np.max(np.abs(z)) < 6.0, f"max |z| = {np.max(np.abs(z)):.2f}"
+
+
+def test_scene_dict_round_trip_through_json():
+    scene = rt.builtin_scene("final_cover")
+    assert rt.scene.scene_from_dict(json.loads(json.dumps(scene_to_dict(scene)))) == scene
