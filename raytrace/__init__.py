@@ -1,5 +1,9 @@
 """raytrace: "Ray Tracing in One Weekend" (book 1, v4) as pure JAX functions."""
 
+from ._devices import use_all_cpu_cores as _use_all_cpu_cores
+
+_use_all_cpu_cores()
+
 from .camera import Camera as Camera
 from .camera import camera_basis as camera_basis
 from .camera import get_ray as get_ray

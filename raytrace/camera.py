@@ -16,6 +16,7 @@ Here the settings are keyword arguments and ``initialize`` is a pure function re
 from __future__ import annotations
 
 import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -45,9 +46,9 @@ class Camera:
     w: jax.Array
     defocus_disk_u: jax.Array
     defocus_disk_v: jax.Array
-    image_width: int = dataclasses.field(metadata=dict(static=True))
-    image_height: int = dataclasses.field(metadata=dict(static=True))
-    defocus: bool = dataclasses.field(metadata=dict(static=True))
+    image_width: int = dataclasses.field(metadata={"static": True})
+    image_height: int = dataclasses.field(metadata={"static": True})
+    defocus: bool = dataclasses.field(metadata={"static": True})
 
 
 def image_height_for(image_width: int, aspect_ratio: float) -> int:

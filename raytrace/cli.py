@@ -20,7 +20,7 @@ import jax
 
 from . import __version__
 from .image import save_linear, save_png
-from .render import render_with_stats
+from .render import Progress, render_with_stats
 from .scene import BUILTIN_SCENES, DEFAULT_SCENE, Scene, SceneError, builtin_scene, load_scene
 
 COMMANDS = ("render",)
@@ -59,37 +59,58 @@ def _near(word: str, choices) -> str:
 
 
 def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
-    parser = _Parser(prog="raytrace", description="Ray Tracing in One Weekend, in JAX.",
-                     allow_abbrev=False)
+    parser = _Parser(
+        prog="raytrace", description="Ray Tracing in One Weekend, in JAX.", allow_abbrev=False
+    )
     parser.add_argument("--version", action="version", version=f"raytrace {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
     render = commands.add_parser(
-        "render", allow_abbrev=False, help="render a scene to a PNG and/or a linear .npy",
+        "render",
+        allow_abbrev=False,
+        help="render a scene to a PNG and/or a linear .npy",
         description="Render a built-in scene or a scene file. Defaults come from the scene; "
         "flags override them. Vectors are X,Y,Z (write --lookfrom=-2,2,1 for a leading minus).",
     )
-    render.add_argument("scene", nargs="?", default=DEFAULT_SCENE, metavar="SCENE",
-                        help=f"a built-in scene ({', '.join(BUILTIN_SCENES)}; default "
-                        f"{DEFAULT_SCENE}) or a scene file")
+    render.add_argument(
+        "scene",
+        nargs="?",
+        default=DEFAULT_SCENE,
+        metavar="SCENE",
+        help=f"a built-in scene ({', '.join(BUILTIN_SCENES)}; default "
+        f"{DEFAULT_SCENE}) or a scene file",
+    )
     render.add_argument("--spp", metavar="N", help="samples per pixel")
     render.add_argument("--max-depth", metavar="D", help="ray bounces before a path returns black")
     render.add_argument("--seed", metavar="S", default="0", help="PRNG seed, 0 <= S < 2^32 (0)")
-    render.add_argument("--width", metavar="W", help="image width; the scene's aspect ratio is kept")
-    render.add_argument("--out", metavar="FILE.png",
-                        help="the gamma-corrected PNG (default: <scene name>.png, unless only "
-                        "--linear-out is given)")
-    render.add_argument("--linear-out", metavar="FILE.npy",
-                        help="the linear float32 (H, W, 3) per-pixel average, row 0 the top")
+    render.add_argument("--width", metavar="W", help="image width, keeping the aspect ratio")
+    render.add_argument(
+        "--out",
+        metavar="FILE.png",
+        help="the gamma-corrected PNG (default: <scene name>.png, unless only "
+        "--linear-out is given)",
+    )
+    render.add_argument(
+        "--linear-out",
+        metavar="FILE.npy",
+        help="the linear float32 (H, W, 3) per-pixel average, row 0 the top",
+    )
     render.add_argument("--lookfrom", metavar="X,Y,Z", help="camera position")
     render.add_argument("--lookat", metavar="X,Y,Z", help="the point the camera looks at")
     render.add_argument("--vup", metavar="X,Y,Z", help="the camera's 'up' direction")
     render.add_argument("--vfov", metavar="DEG", help="vertical field of view, degrees")
     render.add_argument("--defocus-angle", metavar="DEG", help="defocus cone angle, degrees")
     render.add_argument("--focus-dist", metavar="D", help="distance to the plane of focus")
-    render.add_argument("--precision", default="float32", metavar="|".join(PRECISIONS),
-                        help="float type traced by the kernel (float32)")
-    render.add_argument("--progress", action="store_true",
-                        help="report progress on stderr (on by default when it is a terminal)")
+    render.add_argument(
+        "--precision",
+        default="float32",
+        metavar="|".join(PRECISIONS),
+        help="float type traced by the kernel (float32)",
+    )
+    render.add_argument(
+        "--progress",
+        action="store_true",
+        help="report progress on stderr (on by default when it is a terminal)",
+    )
     return parser, render
 
 
@@ -210,12 +231,15 @@ def _apply(scene: Scene, changes: dict[str, tuple[str, object]]) -> Scene:
 def _load(name: str) -> tuple[Scene, str]:
     """The scene and its name: a built-in one, or a file (its stem names it)."""
     path = Path(name)
-    if os.sep in name or (os.altsep and os.altsep in name) or name.endswith(".json") or path.is_file():
+    separators = [os.sep, os.altsep] if os.altsep else [os.sep]
+    if any(s in name for s in separators) or name.endswith(".json") or path.is_file():
         try:
             return load_scene(path), path.stem
         except SceneError as err:
             message = str(err)
-            raise UsageError(message if message.startswith(str(path)) else f"{path}: {message}") from None
+            if not message.startswith(str(path)):
+                message = f"{path}: {message}"  # which file the key is in
+            raise UsageError(message) from None
     try:
         return builtin_scene(name), name
     except SceneError as err:
@@ -243,19 +267,26 @@ def _per_second(rate: float, what: str) -> str:
 
 
 class _Progress:
-    """``progress(samples_done, samples_total, seconds)`` on a stream: rewritten in place with
-    ``\\r`` on a terminal, one line per update otherwise."""
+    """The renderer's progress reports on a stream: rewritten in place with ``\r`` on a
+    terminal, one line per update otherwise."""
 
     def __init__(self, stream):
         self.stream = stream
         self.in_place = stream.isatty()
         self.width = 0
+        self.first = None  # (samples, seconds) at the first report: compilation is over by then
 
-    def __call__(self, done: int, total: int, seconds: float) -> None:
-        rate = done / seconds if seconds > 0 else 0.0
-        left = f"{(total - done) / rate:.1f} s left" if rate > 0 else "time left unknown"
-        line = (f"render: {done}/{total} samples ({100 * done // total}%), "
-                f"{_per_second(rate, 'camera rays')}, {left}")
+    def __call__(self, report: Progress) -> None:
+        done, total, seconds = report.samples_done, report.samples_total, report.seconds
+        if self.first is None:
+            self.first = (done, report.segments, seconds)
+        d0, s0, t0 = self.first
+        elapsed = seconds - t0
+        rate = (done - d0) / elapsed if elapsed > 0 else 0.0
+        rays = (report.segments - s0) / elapsed if elapsed > 0 else float("nan")
+        left = f"{(total - done) / rate:.1f} s left" if rate > 0 else "estimating time left"
+        speed = _per_second(rays, "rays") if elapsed > 0 else "measuring rays/s"
+        line = f"render: {done}/{total} samples ({100 * done // total}%), {speed}, {left}"
         if self.in_place:
             self.stream.write("\r" + line.ljust(self.width) + ("\n" if done >= total else ""))
             self.width = len(line)
@@ -272,11 +303,13 @@ def _render(args: argparse.Namespace) -> int:
     scene = _apply(scene, _camera_changes(args))
     seed = _seed(args.seed)
     if args.precision not in PRECISIONS:
-        raise UsageError(f"--precision: must be {' or '.join(PRECISIONS)}, got "
-                         f"{args.precision!r}{_near(args.precision, PRECISIONS)}")
+        raise UsageError(
+            f"--precision: must be {' or '.join(PRECISIONS)}, got "
+            f"{args.precision!r}{_near(args.precision, PRECISIONS)}"
+        )
     outputs = []  # (flag, path, writer)
     if args.out is not None or args.linear_out is None:
-        outputs.append(("--out", Path(args.out if args.out is not None else f"{name}.png"), save_png))
+        outputs.append(("--out", Path(f"{name}.png" if args.out is None else args.out), save_png))
     if args.linear_out is not None:
         outputs.append(("--linear-out", Path(args.linear_out), save_linear))
     for flag, path, _ in outputs:
@@ -288,8 +321,13 @@ def _render(args: argparse.Namespace) -> int:
     progress = _Progress(sys.stderr) if args.progress or sys.stderr.isatty() else None
     try:
         image, stats = render_with_stats(
-            None, scene, jax.random.key(seed), camera.samples_per_pixel, camera.max_depth,
-            precision=args.precision, progress=progress,
+            None,
+            scene,
+            jax.random.key(seed),
+            camera.samples_per_pixel,
+            camera.max_depth,
+            precision=args.precision,
+            progress=progress,
         )
     except ValueError as err:  # a render the library refuses (e.g. over 2^31 samples)
         raise UsageError(str(err)) from None
@@ -310,9 +348,11 @@ def _render(args: argparse.Namespace) -> int:
     except BaseException:  # interrupted between two files: leave neither
         _remove(written)
         raise
-    print(f"wrote {' and '.join(str(p) for p in written)} ({camera.image_width}x"
-          f"{camera.image_height}, {camera.samples_per_pixel} spp, {stats.seconds:.2f} s, "
-          f"{_per_second(stats.rays_per_second, 'rays')})")
+    print(
+        f"wrote {' and '.join(str(p) for p in written)} ({camera.image_width}x"
+        f"{camera.image_height}, {camera.samples_per_pixel} spp, {stats.seconds:.2f} s, "
+        f"{_per_second(stats.rays_per_second, 'rays')})"
+    )
     return 0
 
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import functools
 import time
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -33,112 +34,190 @@ from .world import World, prepare
 
 DEFAULT_LANES = 1024
 
-Progress = Callable[[int, int, float], None]
-"""``progress(samples_done, samples_total, seconds_elapsed)``, called between kernel calls."""
+
+class Progress(NamedTuple):
+    """What a progress callback is told between kernel calls."""
+
+    samples_done: int
+    samples_total: int
+    segments: int  # ray segments traced so far
+    seconds: float  # since the render started (compilation included)
 
 
 class Wavefront(NamedTuple):
-    """The renderer's state: ``lanes`` paths in flight and the image being accumulated."""
+    """One shard's state: ``lanes`` paths in flight and the image being accumulated.
 
-    sample: jax.Array  # [lanes] int32: which sample each lane traces (>= total: idle)
+    A shard traces the samples ``s = k * n_shards + shard`` for ``k = 0, 1, ...``; with one
+    device there is one shard and ``s = k``.
+    """
+
+    sample: (
+        jax.Array
+    )  # [lanes] int32: k of the sample each lane traces (>= the shard's total: idle)
     path: Path  # [lanes] paths
     k_path: jax.Array  # [lanes, ...] raw key data of the paths' bounces (see _start_paths)
     bounces: jax.Array  # [lanes] int32: segments traced so far on this path
-    next_sample: jax.Array  # int32: the first sample not yet started
+    next_sample: jax.Array  # int32: the first k not yet started
     finished: jax.Array  # int32: samples completed
     segments: jax.Array  # float32: ray segments traced (for rays/s)
     image: jax.Array  # [P, 3]: the sum of finished samples' radiance
 
 
-def _start_paths(camera: Camera, key, sample, max_depth):
-    """Camera paths for sample numbers ``sample: [lanes]``."""
+class _Plan(NamedTuple):
+    """What a shard's functions share: its sizes and the render's key."""
+
+    total: jax.Array  # samples in this shard
+    shard: jax.Array
+    n_shards: int
+    max_depth: jax.Array
+    key_data: jax.Array  # the key as raw data (see key())
+    impl: str
+
+    def key(self) -> jax.Array:
+        # Rewrapped where it is used: a key array that crosses into shard_map or a loop is
+        # taken by the key-reuse checker as consumed, though it is only ever folded.
+        return jax.random.wrap_key_data(self.key_data, impl=self.impl)
+
+
+def _start_paths(camera: Camera, plan: _Plan, k):
+    """Camera paths for the shard's sample numbers ``k: [lanes]``."""
     n_pixels = camera.image_width * camera.image_height
+    sample = k * plan.n_shards + plan.shard
     pixel = sample % n_pixels
-    k_camera, k_path = jax.vmap(sample_keys, in_axes=(None, 0, 0))(key, pixel, sample // n_pixels)
+    k_camera, k_path = jax.vmap(sample_keys, in_axes=(None, 0, 0))(
+        plan.key(), pixel, sample // n_pixels
+    )
     ray = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
         camera, k_camera, pixel % camera.image_width, pixel // camera.image_width
     )
     # Carried as raw key data: a key array inside jnp.where would count as used by the
     # key-reuse checker, though each lane's key is only ever folded, never drawn from.
-    return jax.vmap(camera_path, in_axes=(0, None))(ray, max_depth), jax.random.key_data(k_path)
-
-
-def _select(mask, a, b):
-    return jax.tree.map(lambda x, y: jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y), a, b)
-
-
-def _init(camera: Camera, world: World, key, spp, max_depth, lanes: int) -> Wavefront:
-    n_pixels = camera.image_width * camera.image_height
-    sample = jnp.arange(lanes, dtype=jnp.int32)
-    path, k_path = _start_paths(camera, key, sample, max_depth)
-    dtype = world.spheres.radius.dtype
-    return Wavefront(
-        sample=sample,
-        path=path,
-        k_path=k_path,
-        bounces=jnp.zeros(lanes, jnp.int32),
-        next_sample=jnp.int32(lanes),
-        finished=jnp.int32(0),
-        segments=jnp.float32(0),
-        image=jnp.zeros((n_pixels, 3), dtype),
+    return jax.vmap(camera_path, in_axes=(0, None))(ray, plan.max_depth), jax.random.key_data(
+        k_path
     )
 
 
-def _step(camera: Camera, world: World, key, total, max_depth, state: Wavefront) -> Wavefront:
+def _select(mask, a, b):
+    return jax.tree.map(
+        lambda x, y: jnp.where(mask.reshape(mask.shape + (1,) * (x.ndim - 1)), x, y), a, b
+    )
+
+
+def _plan(camera: Camera, key_data, impl, spp, max_depth, shard, n_shards: int) -> _Plan:
+    total = spp * camera.image_width * camera.image_height
+    return _Plan(
+        (total - shard + n_shards - 1) // n_shards,
+        shard,
+        n_shards,
+        jnp.asarray(max_depth, jnp.int32),
+        key_data,
+        impl,
+    )
+
+
+def _init(camera: Camera, world: World, plan: _Plan, lanes: int) -> Wavefront:
     n_pixels = camera.image_width * camera.image_height
-    active = state.sample < total
-    k_path = jax.random.wrap_key_data(state.k_path, impl=jax.random.key_impl(key))
+    k = jnp.arange(lanes, dtype=jnp.int32)
+    path, k_path = _start_paths(camera, plan, jnp.minimum(k, plan.total))
+    return Wavefront(
+        sample=jnp.minimum(k, plan.total),
+        path=path,
+        k_path=k_path,
+        bounces=jnp.zeros(lanes, jnp.int32),
+        next_sample=jnp.minimum(jnp.int32(lanes), plan.total),
+        finished=jnp.int32(0),
+        segments=jnp.float32(0),
+        image=jnp.zeros((n_pixels, 3), world.spheres.radius.dtype),
+    )
+
+
+def _step(camera: Camera, world: World, plan: _Plan, state: Wavefront) -> Wavefront:
+    n_pixels = camera.image_width * camera.image_height
+    active = state.sample < plan.total
+    k_path = jax.random.wrap_key_data(state.k_path, impl=plan.impl)
     keys = jax.vmap(jax.random.fold_in)(k_path, state.bounces)
     path, radiance, done = jax.vmap(bounce, in_axes=(None, 0, 0))(world, keys, state.path)
-    target = jnp.where(active, state.sample % n_pixels, n_pixels)  # idle lanes: out of range
+    pixel = (state.sample * plan.n_shards + plan.shard) % n_pixels
+    target = jnp.where(active, pixel, n_pixels)  # idle lanes: out of range, dropped
     image = state.image.at[target].add(radiance, mode="drop")
     ended = done & active
     # Lanes whose path ended take the next samples in line, in lane order.
     refill = done | ~active
-    new_sample = state.next_sample + jnp.cumsum(refill, dtype=jnp.int32) - 1
-    fresh, fresh_keys = _start_paths(camera, key, jnp.minimum(new_sample, total), max_depth)
+    new_sample = jnp.minimum(
+        state.next_sample + jnp.cumsum(refill, dtype=jnp.int32) - 1, plan.total
+    )
+    fresh, fresh_keys = _start_paths(camera, plan, new_sample)
     return Wavefront(
-        sample=jnp.where(refill, jnp.minimum(new_sample, total), state.sample),
+        sample=jnp.where(refill, new_sample, state.sample),
         path=_select(refill, fresh, path),
         k_path=_select(refill, fresh_keys, state.k_path),
         bounces=jnp.where(refill, 0, state.bounces + 1),
-        next_sample=jnp.minimum(state.next_sample + jnp.sum(refill, dtype=jnp.int32), total),
+        next_sample=jnp.minimum(state.next_sample + jnp.sum(refill, dtype=jnp.int32), plan.total),
         finished=state.finished + jnp.sum(ended, dtype=jnp.int32),
         segments=state.segments + jnp.sum(active, dtype=jnp.float32),
         image=image,
     )
 
 
-def _advance_impl(camera, world, key, spp, max_depth, steps, state):
-    """Up to ``steps`` wavefront steps, stopping early when every sample is done."""
-    total = spp * camera.image_width * camera.image_height
+def _advance(camera, world, plan: _Plan, steps, state: Wavefront) -> Wavefront:
+    """Up to ``steps`` wavefront steps, stopping early when the shard's samples are done."""
 
     def cond(carry):
         n, s = carry
-        return (n < steps) & (s.finished < total)
+        return (n < steps) & (s.finished < plan.total)
 
     def body(carry):
         n, s = carry
-        return n + 1, _step(camera, world, key, total, max_depth, s)
+        return n + 1, _step(camera, world, plan, s)
 
     _, state = jax.lax.while_loop(cond, body, (jnp.int32(0), state))
     return state
 
 
-_start = jax.jit(_init, static_argnames=("lanes",))
-_advance = jax.jit(_advance_impl, donate_argnames=("state",))
+@functools.cache
+def _kernels(n_shards: int, batched: bool, lanes: int, impl: str):
+    """``(start, advance, shard_ids)``, jitted, over a leading axis of shards (one per device): each device
+    runs its own wavefront loop, with no communication until the images are summed."""
+
+    def start(camera, world, key, spp, max_depth, shard):
+        def run(c, w, k, sh):
+            return _init(c, w, _plan(c, k, impl, spp, max_depth, sh, n_shards), lanes)
+
+        if batched:  # a stack of cameras, each with its own world frame and key
+            run = jax.vmap(run, in_axes=(0, 0, 0, None))
+        return jax.vmap(run, in_axes=(None, None, None, 0))(camera, world, key, shard)
+
+    def advance(camera, world, key, spp, max_depth, steps, shard, state):
+        def run(c, w, k, sh, st):
+            return _advance(c, w, _plan(c, k, impl, spp, max_depth, sh, n_shards), steps, st)
+
+        if batched:
+            run = jax.vmap(run, in_axes=(0, 0, 0, None, 0))
+        return jax.vmap(run, in_axes=(None, None, None, 0, 0))(camera, world, key, shard, state)
+
+    shard = jnp.arange(n_shards, dtype=jnp.int32)
+    if n_shards > 1:
+        from jax.sharding import NamedSharding, PartitionSpec
+
+        mesh = jax.make_mesh((n_shards,), ("shard",), devices=jax.devices()[:n_shards])
+        rep, sh = PartitionSpec(), PartitionSpec("shard")
+        start = jax.shard_map(start, mesh=mesh, in_specs=(rep,) * 5 + (sh,), out_specs=sh)
+        advance = jax.shard_map(advance, mesh=mesh, in_specs=(rep,) * 6 + (sh, sh), out_specs=sh)
+        shard = jax.device_put(shard, NamedSharding(mesh, sh))
+    return jax.jit(start), jax.jit(advance, donate_argnums=(7,)), shard
 
 
-@functools.partial(jax.jit, static_argnames=("lanes",))
-def _start_batched(cameras, worlds, keys, spp, max_depth, lanes):
-    return jax.vmap(lambda c, w, k: _init(c, w, k, spp, max_depth, lanes))(cameras, worlds, keys)
+def default_shards() -> int:
+    """How many devices a render spreads over: every device of the default backend (on a CPU,
+    ``raytrace`` asks JAX for one device per core when it is imported first)."""
+    return jax.device_count()
 
 
-@functools.partial(jax.jit, donate_argnames=("state",))
-def _advance_batched(cameras, worlds, keys, spp, max_depth, steps, state):
-    return jax.vmap(lambda c, w, k, s: _advance_impl(c, w, k, spp, max_depth, steps, s))(
-        cameras, worlds, keys, state
-    )
+def _check_counts(spp, max_depth) -> tuple[int, int]:
+    for name, value in (("samples_per_pixel", spp), ("max_depth", max_depth)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+    return int(spp), int(max_depth)
 
 
 class RenderStats(NamedTuple):
@@ -151,13 +230,6 @@ class RenderStats(NamedTuple):
         return self.segments / self.seconds if self.seconds > 0 else float("nan")
 
 
-def _check_counts(spp, max_depth) -> tuple[int, int]:
-    for name, value in (("samples_per_pixel", spp), ("max_depth", max_depth)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
-    return int(spp), int(max_depth)
-
-
 def render_prepared(
     camera: Camera,
     world: World,
@@ -166,15 +238,19 @@ def render_prepared(
     max_depth: int,
     *,
     lanes: int = DEFAULT_LANES,
-    progress: Progress | None = None,
+    progress: Callable[[Progress], None] | None = None,
     batched: bool = False,
+    shards: int | None = None,
 ) -> tuple[jax.Array, RenderStats]:
     """Render an already prepared ``(camera, world)``; see ``render``. Returns the linear image
     ``[H, W, 3]`` (``[B, H, W, 3]`` when ``batched``) and timing figures."""
     spp, max_depth = _check_counts(samples_per_pixel, max_depth)
+    if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
+        raise ValueError(f"lanes must be a whole number >= 1, got {lanes!r}")
+    n_shards = default_shards() if shards is None else int(shards)
     n_pixels = camera.image_width * camera.image_height
     total = spp * n_pixels
-    if total >= 2**31 - 2 * lanes:
+    if total >= 2**31 - 2 * lanes * n_shards:
         raise ValueError(
             f"{camera.image_width}x{camera.image_height} at {spp} samples per pixel is more than "
             "2^31 samples in one render: use fewer samples and average several renders"
@@ -182,24 +258,25 @@ def render_prepared(
     t0 = time.perf_counter()
     if batched:
         key = jax.vmap(lambda b: jax.random.fold_in(key, b))(jnp.arange(camera.center.shape[0]))
-        state = _start_batched(camera, world, key, spp, max_depth, lanes=lanes)
-        advance = _advance_batched
-    else:
-        state = _start(camera, world, key, spp, max_depth, lanes=lanes)
-        advance = _advance
+    impl = str(jax.random.key_impl(key))
+    key = jax.random.key_data(key)
+    start, advance, shard = _kernels(n_shards, batched, int(lanes), impl)
+    state = start(camera, world, key, spp, max_depth, shard)
     steps = 8
     while True:
         t_call = time.perf_counter()
-        state = advance(camera, world, key, spp, max_depth, steps, state)
-        finished = int(np.min(np.asarray(state.finished)))
+        state = advance(camera, world, key, spp, max_depth, steps, shard, state)
+        finished = np.asarray(state.finished)
+        done = int(np.sum(finished) if not batched else np.min(np.sum(finished, axis=0)))
         call_seconds = time.perf_counter() - t_call
         if progress is not None:
-            progress(finished, total, time.perf_counter() - t0)
-        if finished >= total:
+            segments = int(np.sum(np.asarray(state.segments)))
+            progress(Progress(done, total, segments, time.perf_counter() - t0))
+        if done >= total:
             break
         # Aim for about a quarter of a second per call: responsive progress, negligible overhead.
         steps = int(np.clip(steps * 0.25 / max(call_seconds, 1e-3), 1, 4096))
-    image = state.image / spp
+    image = jnp.sum(state.image, axis=0) / spp  # the shards' partial sums
     shape = image.shape[:-2] + (camera.image_height, camera.image_width, 3)
     image = image.reshape(shape).astype(jnp.float32)
     image.block_until_ready()
@@ -216,7 +293,7 @@ def render(
     *,
     precision: str = "float32",
     lanes: int = DEFAULT_LANES,
-    progress: Progress | None = None,
+    progress: Callable[[Progress], None] | None = None,
 ) -> jax.Array:
     """Render ``scene`` through ``camera`` to a linear float32 image ``[H, W, 3]`` (row 0 the top).
 
@@ -226,14 +303,27 @@ def render(
     ``precision`` ("float32" or "float64"). The same key gives the same image bit for bit.
     """
     return render_with_stats(
-        camera, scene, key, samples_per_pixel, max_depth,
-        precision=precision, lanes=lanes, progress=progress,
+        camera,
+        scene,
+        key,
+        samples_per_pixel,
+        max_depth,
+        precision=precision,
+        lanes=lanes,
+        progress=progress,
     )[0]
 
 
 def render_with_stats(
-    camera, scene, key, samples_per_pixel=None, max_depth=None, *, precision="float32",
-    lanes=DEFAULT_LANES, progress=None,
+    camera,
+    scene,
+    key,
+    samples_per_pixel=None,
+    max_depth=None,
+    *,
+    precision="float32",
+    lanes=DEFAULT_LANES,
+    progress=None,
 ) -> tuple[jax.Array, RenderStats]:
     """``render``, also returning a :class:`RenderStats` (seconds, ray segments, samples)."""
     spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
@@ -242,7 +332,9 @@ def render_with_stats(
         raise ValueError(f"precision must be 'float32' or 'float64', got {precision!r}")
     with jax.enable_x64(precision == "float64"):
         kernel_camera, world = prepare(scene, camera, dtype=jnp.dtype(precision))
-        return render_prepared(kernel_camera, world, key, spp, depth, lanes=lanes, progress=progress)
+        return render_prepared(
+            kernel_camera, world, key, spp, depth, lanes=lanes, progress=progress
+        )
 
 
 def render_batch(
@@ -253,7 +345,7 @@ def render_batch(
     max_depth: int | None = None,
     *,
     lanes: int = DEFAULT_LANES,
-    progress: Progress | None = None,
+    progress: Callable[[Progress], None] | None = None,
 ) -> jax.Array:
     """Render one scene through a stack of cameras (leading axis ``B``, one image size) in one
     jitted call: ``[B, H, W, 3]``. Camera ``b`` draws from ``fold_in(key, b)``."""
@@ -265,7 +357,9 @@ def render_batch(
     )[0]
 
 
-def render_per_ray(camera: Camera | None, scene: Scene, key, samples_per_pixel=None, max_depth=None):
+def render_per_ray(
+    camera: Camera | None, scene: Scene, key, samples_per_pixel=None, max_depth=None
+):
     """The teaching renderer: ``vmap`` of ``ray_color`` over every pixel, looped over samples.
 
     Same samples, same image as ``render`` (up to float summation order), but every vmapped batch
@@ -291,12 +385,20 @@ def _render_per_ray(camera, world, key, spp, max_depth):
     def add_sample(total, sample):
         return total + jax.vmap(one_sample, in_axes=(0, None))(pixel, sample), None
 
-    total, _ = jax.lax.scan(add_sample, jnp.zeros((width * height, 3), world.spheres.radius.dtype),
-                            jnp.arange(spp))
+    total, _ = jax.lax.scan(
+        add_sample, jnp.zeros((width * height, 3), world.spheres.radius.dtype), jnp.arange(spp)
+    )
     return (total / spp).reshape(height, width, 3).astype(jnp.float32)
 
 
 __all__ = [
-    "DEFAULT_LANES", "RenderStats", "render", "render_batch", "render_per_ray", "render_prepared",
+    "DEFAULT_LANES",
+    "Progress",
+    "RenderStats",
+    "default_shards",
+    "render",
+    "render_batch",
+    "render_per_ray",
+    "render_prepared",
     "render_with_stats",
 ]

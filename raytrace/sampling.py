@@ -11,7 +11,9 @@ import jax
 import jax.numpy as jnp
 
 
-def random_unit_vector(key: jax.Array, shape: tuple[int, ...] = (), dtype=jnp.float32) -> jnp.ndarray:
+def random_unit_vector(
+    key: jax.Array, shape: tuple[int, ...] = (), dtype=jnp.float32
+) -> jnp.ndarray:
     """A point uniform on the unit sphere, ``shape + (3,)``.
 
     Archimedes: ``z`` uniform in [-1, 1] and the azimuth uniform in [0, 2π) give equal area to equal
@@ -25,7 +27,9 @@ def random_unit_vector(key: jax.Array, shape: tuple[int, ...] = (), dtype=jnp.fl
     return jnp.stack([r * jnp.cos(phi), r * jnp.sin(phi), z], axis=-1)
 
 
-def random_in_unit_disk(key: jax.Array, shape: tuple[int, ...] = (), dtype=jnp.float32) -> jnp.ndarray:
+def random_in_unit_disk(
+    key: jax.Array, shape: tuple[int, ...] = (), dtype=jnp.float32
+) -> jnp.ndarray:
     """A point uniform in the unit disk, ``shape + (2,)``: radius ``sqrt(u)`` keeps area uniform."""
     u = jax.random.uniform(key, shape + (2,), dtype)
     r = jnp.sqrt(u[..., 0])

@@ -16,7 +16,7 @@ import os
 import tempfile
 from importlib import resources
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +50,7 @@ class Dielectric:
     refraction_index: float
 
 
-Material = Union[Lambertian, Metal, Dielectric]
+Material = Lambertian | Metal | Dielectric
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,7 +71,7 @@ class ConstantSky:
     color: Vec3 = (1.0, 1.0, 1.0)
 
 
-Sky = Union[GradientSky, ConstantSky]
+Sky = GradientSky | ConstantSky
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,8 +113,11 @@ class Scene:
             changes.setdefault("height", None)
             if self.camera.aspect_ratio is None:
                 changes["aspect_ratio"] = self.camera.image_width / self.camera.height
-        return scene_from_dict(scene_to_dict(dataclasses.replace(
-            self, camera=dataclasses.replace(self.camera, **changes))))
+        return scene_from_dict(
+            scene_to_dict(
+                dataclasses.replace(self, camera=dataclasses.replace(self.camera, **changes))
+            )
+        )
 
 
 # --- validation -----------------------------------------------------------------------------
@@ -183,8 +186,17 @@ def _object(value: Any, name: str) -> dict:
 
 
 _CAMERA_KEYS = {
-    "image_width", "aspect_ratio", "image_height", "vfov", "lookfrom", "lookat", "vup",
-    "defocus_angle", "focus_dist", "samples_per_pixel", "max_depth",
+    "image_width",
+    "aspect_ratio",
+    "image_height",
+    "vfov",
+    "lookfrom",
+    "lookat",
+    "vup",
+    "defocus_angle",
+    "focus_dist",
+    "samples_per_pixel",
+    "max_depth",
 }
 
 
@@ -220,7 +232,9 @@ def _camera_from_dict(obj: Any) -> CameraSettings:
         raise SceneError("camera.vup: must not be the zero vector")
     sin_angle = np.linalg.norm(np.cross(vup, view)) / (np.linalg.norm(vup) * np.linalg.norm(view))
     if sin_angle < 1e-12:
-        raise SceneError(f"camera.vup: {list(vup)} is parallel to lookat - lookfrom; 'up' is undefined")
+        raise SceneError(
+            f"camera.vup: {list(vup)} is parallel to lookat - lookfrom; 'up' is undefined"
+        )
     defocus_angle = _number(obj.get("defocus_angle", d.defocus_angle), "camera.defocus_angle")
     if not 0 <= defocus_angle < 180:
         raise SceneError(f"camera.defocus_angle: must be >= 0 and < 180, got {defocus_angle}")
@@ -276,8 +290,11 @@ def _sphere_from_dict(obj: Any, path: str) -> Sphere:
     radius = _number(obj["radius"], f"{path}.radius")
     if radius <= 0:
         raise SceneError(f"{path}.radius: must be > 0, got {radius}")
-    return Sphere(_vec3(obj["center"], f"{path}.center"), radius,
-                  _material_from_dict(obj["material"], f"{path}.material"))
+    return Sphere(
+        _vec3(obj["center"], f"{path}.center"),
+        radius,
+        _material_from_dict(obj["material"], f"{path}.material"),
+    )
 
 
 def _sky_from_dict(obj: Any) -> Sky:
@@ -286,14 +303,18 @@ def _sky_from_dict(obj: Any) -> Sky:
     if kind == "gradient":
         _check_keys(obj, "sky.", {"type"}, {"bottom", "top"})
         d = GradientSky()
-        return GradientSky(_sky_color(obj.get("bottom", d.bottom), "sky.bottom"),
-                           _sky_color(obj.get("top", d.top), "sky.top"))
+        return GradientSky(
+            _sky_color(obj.get("bottom", d.bottom), "sky.bottom"),
+            _sky_color(obj.get("top", d.top), "sky.top"),
+        )
     if kind == "constant":
         _check_keys(obj, "sky.", {"type", "color"}, set())
         return ConstantSky(_sky_color(obj["color"], "sky.color"))
     if kind is None:
         raise SceneError("sky.type: missing required key ('gradient' or 'constant')")
-    raise SceneError(f"sky.type: unknown sky {json.dumps(kind)}{_suggest(str(kind), {'gradient', 'constant'})}")
+    raise SceneError(
+        f"sky.type: unknown sky {json.dumps(kind)}{_suggest(str(kind), {'gradient', 'constant'})}"
+    )
 
 
 def scene_from_dict(obj: Any) -> Scene:
@@ -309,7 +330,9 @@ def scene_from_dict(obj: Any) -> Scene:
         raise SceneError(f"spheres: expected a list, got {json.dumps(spheres, default=str)}")
     if not spheres:
         raise SceneError("spheres: the scene needs at least one sphere")
-    return Scene(camera, tuple(_sphere_from_dict(s, f"spheres[{i}]") for i, s in enumerate(spheres)), sky)
+    return Scene(
+        camera, tuple(_sphere_from_dict(s, f"spheres[{i}]") for i, s in enumerate(spheres)), sky
+    )
 
 
 def _material_to_dict(m: Material) -> dict:
@@ -328,23 +351,28 @@ def scene_to_dict(scene: Scene) -> dict:
         camera["aspect_ratio"] = c.aspect_ratio
     if c.height is not None:
         camera["image_height"] = c.height
-    camera.update(vfov=c.vfov, lookfrom=list(c.lookfrom), lookat=list(c.lookat), vup=list(c.vup),
-                  defocus_angle=c.defocus_angle, focus_dist=c.focus_dist,
-                  samples_per_pixel=c.samples_per_pixel, max_depth=c.max_depth)
+    camera.update(
+        vfov=c.vfov,
+        lookfrom=list(c.lookfrom),
+        lookat=list(c.lookat),
+        vup=list(c.vup),
+        defocus_angle=c.defocus_angle,
+        focus_dist=c.focus_dist,
+        samples_per_pixel=c.samples_per_pixel,
+        max_depth=c.max_depth,
+    )
     if isinstance(scene.sky, ConstantSky):
         sky = {"type": "constant", "color": list(scene.sky.color)}
     else:
         sky = {"type": "gradient", "bottom": list(scene.sky.bottom), "top": list(scene.sky.top)}
-    spheres = [{"center": list(s.center), "radius": s.radius, "material": _material_to_dict(s.material)}
-               for s in scene.spheres]
+    spheres = [
+        {"center": list(s.center), "radius": s.radius, "material": _material_to_dict(s.material)}
+        for s in scene.spheres
+    ]
     return {"format": FORMAT, "camera": camera, "sky": sky, "spheres": spheres}
 
 
 # --- files ----------------------------------------------------------------------------------
-
-
-def _reject_constant(name: str):
-    raise SceneError(f"{name} is not a number JSON allows (NaN and Infinity are not valid)")
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
@@ -361,9 +389,12 @@ def load_scene(path: str | os.PathLike) -> Scene:
 
 def scene_from_json(text: str, source: str = "<scene>") -> Scene:
     try:
-        obj = json.loads(text, parse_constant=_reject_constant)
+        # NaN and Infinity are read as floats so that the check of each key names the bad one.
+        obj = json.loads(text)
     except json.JSONDecodeError as err:
-        raise SceneError(f"{source}: malformed JSON at line {err.lineno} column {err.colno}: {err.msg}") from None
+        raise SceneError(
+            f"{source}: malformed JSON at line {err.lineno} column {err.colno}: {err.msg}"
+        ) from None
     return scene_from_dict(obj)
 
 
@@ -380,6 +411,9 @@ def write_atomic(path: Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -414,9 +448,14 @@ def _lesson_spheres() -> tuple[Sphere, ...]:
 def lesson_camera_scene(**camera) -> Scene:
     """The camera lesson's scene: ground, blue ball, glass ball with an air bubble, fuzzy metal
     ball, seen from (3, 3, 2) with ``vfov`` 20. Keyword arguments override camera settings."""
-    settings = CameraSettings(image_width=400, vfov=20.0, lookfrom=(3.0, 3.0, 2.0),
-                              lookat=(0.0, 0.0, -1.0), max_depth=50)
-    return Scene(settings, _lesson_spheres()).with_camera(**camera) if camera else Scene(settings, _lesson_spheres())
+    settings = CameraSettings(
+        image_width=400, vfov=20.0, lookfrom=(3.0, 3.0, 2.0), lookat=(0.0, 0.0, -1.0), max_depth=50
+    )
+    return (
+        Scene(settings, _lesson_spheres()).with_camera(**camera)
+        if camera
+        else Scene(settings, _lesson_spheres())
+    )
 
 
 def lesson_wide_scene(**camera) -> Scene:
@@ -427,9 +466,17 @@ def lesson_wide_scene(**camera) -> Scene:
 def white_furnace_scene(albedo: float = 0.5, **camera) -> Scene:
     """One grey Lambertian ball under a constant white sky: every pixel on the ball converges to
     exactly ``albedo`` (each bounce keeps that fraction and every path ends in the sky)."""
-    settings = CameraSettings(image_width=200, aspect_ratio=1.0, vfov=40.0, lookfrom=(0.0, 0.0, 4.0),
-                              lookat=(0.0, 0.0, 0.0), max_depth=50)
-    scene = Scene(settings, (Sphere((0.0, 0.0, 0.0), 1.0, Lambertian((albedo,) * 3)),), ConstantSky())
+    settings = CameraSettings(
+        image_width=200,
+        aspect_ratio=1.0,
+        vfov=40.0,
+        lookfrom=(0.0, 0.0, 4.0),
+        lookat=(0.0, 0.0, 0.0),
+        max_depth=50,
+    )
+    scene = Scene(
+        settings, (Sphere((0.0, 0.0, 0.0), 1.0, Lambertian((albedo,) * 3)),), ConstantSky()
+    )
     return scene.with_camera(**camera) if camera else scene
 
 
@@ -447,7 +494,9 @@ def final_cover_scene(seed: int = 0, **camera) -> Scene:
             if choose_mat < 0.8:
                 material = Lambertian(tuple(float(x) for x in rng.random(3) * rng.random(3)))
             elif choose_mat < 0.95:
-                material = Metal(tuple(float(x) for x in rng.uniform(0.5, 1.0, 3)), float(rng.uniform(0, 0.5)))
+                material = Metal(
+                    tuple(float(x) for x in rng.uniform(0.5, 1.0, 3)), float(rng.uniform(0, 0.5))
+                )
             else:
                 material = Dielectric(1.5)
             spheres.append(Sphere(center, 0.2, material))
@@ -456,15 +505,41 @@ def final_cover_scene(seed: int = 0, **camera) -> Scene:
         Sphere((-4.0, 1.0, 0.0), 1.0, Lambertian((0.4, 0.2, 0.1))),
         Sphere((4.0, 1.0, 0.0), 1.0, Metal((0.7, 0.6, 0.5), 0.0)),
     ]
-    settings = CameraSettings(image_width=400, vfov=20.0, lookfrom=(13.0, 2.0, 3.0), lookat=(0.0, 0.0, 0.0),
-                              defocus_angle=0.6, focus_dist=10.0, max_depth=50)
+    settings = CameraSettings(
+        image_width=400,
+        vfov=20.0,
+        lookfrom=(13.0, 2.0, 3.0),
+        lookat=(0.0, 0.0, 0.0),
+        defocus_angle=0.6,
+        focus_dist=10.0,
+        max_depth=50,
+    )
     scene = Scene(settings, tuple(spheres))
     return scene.with_camera(**camera) if camera else scene
 
 
 __all__ = [
-    "BUILTIN_SCENES", "DEFAULT_SCENE", "FORMAT", "CameraSettings", "ConstantSky", "Dielectric",
-    "GradientSky", "Lambertian", "Metal", "Scene", "SceneError", "Sphere", "builtin_scene",
-    "final_cover_scene", "lesson_camera_scene", "lesson_wide_scene", "load_scene", "save_scene",
-    "scene_from_dict", "scene_from_json", "scene_to_dict", "white_furnace_scene", "write_atomic",
+    "BUILTIN_SCENES",
+    "DEFAULT_SCENE",
+    "FORMAT",
+    "CameraSettings",
+    "ConstantSky",
+    "Dielectric",
+    "GradientSky",
+    "Lambertian",
+    "Metal",
+    "Scene",
+    "SceneError",
+    "Sphere",
+    "builtin_scene",
+    "final_cover_scene",
+    "lesson_camera_scene",
+    "lesson_wide_scene",
+    "load_scene",
+    "save_scene",
+    "scene_from_dict",
+    "scene_from_json",
+    "scene_to_dict",
+    "white_furnace_scene",
+    "write_atomic",
 ]

@@ -9,13 +9,13 @@ Two float32 traps, and how this module avoids them:
   ``|c - o|⁴`` to find something of size ``r²``: a sphere of radius 1 at distance 1e4 loses all its
   digits and gets false hits (or misses). Instead we measure the ray's closest approach directly,
   ``l = (c - o) - (h / a) d``, and use ``h² - a c' = a (r² - |l|²)`` (Ray Tracing Gems, ch. 7).
-  The roots then come from ``q = h + sign(h) sqrt(disc)`` as ``q / a`` and ``c' / q``, never as a
-  difference of nearly equal numbers.
+  The roots are ``s -+ sqrt(disc / a)`` about the closest approach ``s = h / a``; their absolute
+  error, about float32's epsilon times the distance to the centre, is what the data allows.
 * **Self-hits ("acne").** A scattered ray starts on the sphere it left, where the near root is 0
   plus rounding noise, which ``t_min = 0.001`` does not always reject (the radius-1000 ground at
   grazing angles). We know which sphere the ray left, so we do not ask the quadratic: a ray that
   leaves outward cannot meet that (convex) sphere again, and one that goes inward meets it only at
-  the far root ``q / a``, which has no cancellation.
+  the far root, ``t = 2 h / a`` for an origin on the surface.
 """
 
 from __future__ import annotations
@@ -58,38 +58,46 @@ class HitRecord(NamedTuple):
 def sphere_t(spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN) -> jax.Array:
     """For one ray, the nearest ``t > t_min`` on each sphere, ``[n]`` (``inf`` where none).
 
-    ``left`` is the index of the sphere the ray starts on (-1 for a camera ray).
+    ``left`` is the index of the sphere the ray starts on (-1 for a camera ray). Written on
+    coordinate arrays (``center[:, 0]``, ...) so that, vmapped over a wavefront of rays, XLA fuses
+    the whole test into one loop over ``[rays, spheres]``.
     """
-    d = ray.direction
-    oc = spheres.center - ray.origin  # [n, 3]
-    a = dot(d, d)
-    h = oc @ d  # [n]
+    (ox, oy, oz), (dx, dy, dz) = _xyz(ray.origin), _xyz(ray.direction)
+    ocx, ocy, ocz = _xyz(spheres.center)
+    ocx, ocy, ocz = ocx - ox, ocy - oy, ocz - oz
+    inv_a = 1.0 / (dx * dx + dy * dy + dz * dz)
+    h = dx * ocx + dy * ocy + dz * ocz
+    s = h * inv_a  # t of the closest approach to the centre
+    # The closest approach itself, as a vector: its length is accurate even for far spheres.
+    lx, ly, lz = ocx - s * dx, ocy - s * dy, ocz - s * dz
     r2 = spheres.radius * spheres.radius
-    closest = oc - (h / a)[:, None] * d  # the perpendicular from the centre to the line
-    disc = a * (r2 - dot(closest, closest))
-    sqrtd = jnp.sqrt(jnp.where(disc > 0, disc, 0.0))  # double-where: no NaN, no NaN gradient
-    q = h + jnp.where(h >= 0, sqrtd, -sqrtd)
-    c = dot(oc, oc) - r2
-    safe_q = jnp.where(q == 0, 1.0, q)
-    t_a = q / a
-    t_b = jnp.where(q == 0, jnp.inf, c / safe_q)
-    near = jnp.minimum(t_a, t_b)
-    far = jnp.maximum(t_a, t_b)
-    t = jnp.where(near > t_min, near, jnp.where(far > t_min, far, jnp.inf))
-    t = jnp.where(disc >= 0, t, jnp.inf)
+    disc = r2 - (lx * lx + ly * ly + lz * lz)  # (h^2 - a c) / a, without the cancellation
+    hits_line = disc >= 0
+    # The double-where pattern: sqrt never sees a negative or zero argument, so neither the
+    # value nor its gradient is ever NaN (sqrt's slope is infinite at 0, as for a tangent ray).
+    positive = disc > 0
+    half_chord = jnp.where(positive, jnp.sqrt(jnp.where(positive, disc, 1.0) * inv_a), 0.0)
+    near, far = s - half_chord, s + half_chord
+    t = jnp.where(near > t_min, near, far)
+    # The sphere this ray leaves: only an inward ray (h > 0) meets it, at the far root.
+    is_left = jnp.arange(r2.shape[-1]) == left
+    t = jnp.where(is_left, jnp.where(h > 0, far, jnp.inf), t)
+    return jnp.where(hits_line & (t > t_min), t, jnp.inf)
 
-    # The sphere this ray leaves: only an inward ray (h > 0) meets it, at the far root q / a.
-    is_left = jnp.arange(spheres.radius.shape[0]) == left
-    t_left = jnp.where((h > 0) & (disc >= 0) & (t_a > t_min), t_a, jnp.inf)
-    return jnp.where(is_left, t_left, t)
+
+def _xyz(v):
+    v = jnp.asarray(v)
+    return v[..., 0], v[..., 1], v[..., 2]
 
 
 def hit_spheres(spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN) -> HitRecord:
     """The closest hit of one ray among all spheres (the book's ``hittable_list::hit``)."""
     t_all = sphere_t(spheres, ray, left, t_min)
-    index = jnp.argmin(t_all)
-    t = t_all[index]
-    hit = jnp.isfinite(t)
+    t = jnp.min(t_all)
+    hit = t < jnp.inf
+    # The first sphere at the closest t. (A min over integers vectorises; argmin does not.)
+    n = t_all.shape[-1]
+    index = jnp.min(jnp.where(t_all == t, jnp.arange(n, dtype=jnp.int32), n))
     t_safe = jnp.where(hit, t, 0.0)
     p = at(ray, t_safe)
     center = spheres.center[index]

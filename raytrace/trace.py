@@ -80,8 +80,6 @@ def ray_color(world: World, key: jax.Array, ray: Ray, max_depth: int) -> jax.Arr
     return radiance
 
 
-
-
 def sample_keys(key: jax.Array, pixel, sample) -> tuple[jax.Array, jax.Array]:
     """The keys of one sample of one pixel: ``(k_camera, k_path)``.
 

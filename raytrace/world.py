@@ -35,7 +35,7 @@ class World:
     spheres: Spheres
     materials: Materials
     sky: Sky
-    kinds: tuple[bool, bool, bool] = dataclasses.field(metadata=dict(static=True))
+    kinds: tuple[bool, bool, bool] = dataclasses.field(metadata={"static": True})
 
 
 def camera_from_settings(settings: CameraSettings) -> Camera:
@@ -75,11 +75,16 @@ def _host_arrays(scene: Scene):
     if isinstance(scene.sky, ConstantSky):
         bottom = top = np.asarray(scene.sky.color, np.float64)
     else:
-        bottom, top = np.asarray(scene.sky.bottom, np.float64), np.asarray(scene.sky.top, np.float64)
+        bottom, top = (
+            np.asarray(scene.sky.bottom, np.float64),
+            np.asarray(scene.sky.top, np.float64),
+        )
     return centers, radii, kind, albedo, fuzz, ri, bottom, top
 
 
-def prepare(scene: Scene, camera: Camera | None = None, *, dtype=jnp.float32) -> tuple[Camera, World]:
+def prepare(
+    scene: Scene, camera: Camera | None = None, *, dtype=jnp.float32
+) -> tuple[Camera, World]:
     """``(camera, world)`` in the camera's frame, as ``dtype`` arrays ready for ``render``.
 
     ``camera`` defaults to the scene's own settings (computed in float64). It may carry leading
@@ -123,8 +128,10 @@ def prepare(scene: Scene, camera: Camera | None = None, *, dtype=jnp.float32) ->
     world = World(
         spheres=Spheres(cast(local_centers), broadcast(radii)),
         materials=Materials(
-            jnp.asarray(np.broadcast_to(kind, batch + kind.shape)), broadcast(albedo), broadcast(fuzz),
-            broadcast(ri)
+            jnp.asarray(np.broadcast_to(kind, batch + kind.shape)),
+            broadcast(albedo),
+            broadcast(fuzz),
+            broadcast(ri),
         ),
         sky=Sky(broadcast(bottom), broadcast(top), cast(rotation[..., :, 1])),
         kinds=tuple(bool(np.any(kind == k)) for k in (LAMBERTIAN, METAL, DIELECTRIC)),

@@ -47,8 +47,10 @@ def _random_in_unit_disk(rng, n):
 def _camera(c):
     width = c["image_width"]
     height = c.get("image_height") or max(1, int(width / c["aspect_ratio"]))
-    lookfrom, lookat, vup = (np.asarray(c.get(k, d), float) for k, d in (
-        ("lookfrom", (0, 0, 0)), ("lookat", (0, 0, -1)), ("vup", (0, 1, 0))))
+    lookfrom, lookat, vup = (
+        np.asarray(c.get(k, d), float)
+        for k, d in (("lookfrom", (0, 0, 0)), ("lookat", (0, 0, -1)), ("vup", (0, 1, 0)))
+    )
     vfov = c.get("vfov", 90)
     focus_dist = c.get("focus_dist", 10)
     defocus_angle = c.get("defocus_angle", 0)
@@ -64,8 +66,17 @@ def _camera(c):
     upper_left = lookfrom - focus_dist * w - viewport_u / 2 - viewport_v / 2
     pixel00 = upper_left + 0.5 * (du + dv)
     radius = focus_dist * math.tan(math.radians(defocus_angle / 2))
-    return dict(width=width, height=height, center=lookfrom, pixel00=pixel00, du=du, dv=dv,
-                disk_u=radius * u, disk_v=radius * v, defocus_angle=defocus_angle)
+    return {
+        "width": width,
+        "height": height,
+        "center": lookfrom,
+        "pixel00": pixel00,
+        "du": du,
+        "dv": dv,
+        "disk_u": radius * u,
+        "disk_v": radius * v,
+        "defocus_angle": defocus_angle,
+    }
 
 
 def _materials(spheres):
@@ -108,7 +119,9 @@ def _hit(centers, radii, origin, direction, t_min=0.001):
     return best_t, best_i
 
 
-def render_reference(scene: dict, spp: int, max_depth: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def render_reference(
+    scene: dict, spp: int, max_depth: int, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """``(mean, variance_of_mean)`` images ``[H, W, 3]`` of a scene dict (``raytrace-scene/1``)."""
     rng = np.random.default_rng(seed)
     cam = _camera(scene["camera"])
@@ -128,8 +141,11 @@ def render_reference(scene: dict, spp: int, max_depth: int, seed: int = 0) -> tu
     j = np.repeat(jj.ravel(), spp)
     n = i.size
     offset = rng.uniform(-0.5, 0.5, (n, 2))
-    pixel_sample = (cam["pixel00"] + (i + offset[:, 0])[:, None] * cam["du"]
-                    + (j + offset[:, 1])[:, None] * cam["dv"])
+    pixel_sample = (
+        cam["pixel00"]
+        + (i + offset[:, 0])[:, None] * cam["du"]
+        + (j + offset[:, 1])[:, None] * cam["dv"]
+    )
     origin = np.broadcast_to(cam["center"], (n, 3)).copy()
     if cam["defocus_angle"] > 0:
         p = _random_in_unit_disk(rng, n)
@@ -146,7 +162,9 @@ def render_reference(scene: dict, spp: int, max_depth: int, seed: int = 0) -> tu
         t, k = _hit(centers, radii, o, d)
         miss = k < 0
         a = 0.5 * (_unit(d[miss])[:, 1] + 1)
-        color[alive[miss]] = throughput[alive[miss]] * ((1 - a)[:, None] * bottom + a[:, None] * top)
+        color[alive[miss]] = throughput[alive[miss]] * (
+            (1 - a)[:, None] * bottom + a[:, None] * top
+        )
         hit = ~miss
         alive, o, d, t, k = alive[hit], o[hit], d[hit], t[hit], k[hit]
         p = o + t[:, None] * d

@@ -42,9 +42,20 @@ def np_project(P, center, basis, vfov, width, height):
 
 
 def cam64(camera):
-    return {f: np.asarray(getattr(camera, f), np.float64) for f in (
-        "center", "pixel00_loc", "pixel_delta_u", "pixel_delta_v", "u", "v", "w",
-        "defocus_disk_u", "defocus_disk_v")}
+    return {
+        f: np.asarray(getattr(camera, f), np.float64)
+        for f in (
+            "center",
+            "pixel00_loc",
+            "pixel_delta_u",
+            "pixel_delta_v",
+            "u",
+            "v",
+            "w",
+            "defocus_disk_u",
+            "defocus_disk_v",
+        )
+    }
 
 
 # --- strategies --------------------------------------------------------------------------------
@@ -88,7 +99,7 @@ def test_camera_basis_is_orthonormal_right_handed_and_follows_vup(lookfrom, look
     assert abs(np.linalg.det(np.stack([v, up, w]))) < 1e-4
     assert v @ up > 0
     # and agrees with the independent reference
-    ru, rv, rw = np_basis(lookfrom, lookat, vup)
+    ru, rv, _rw = np_basis(lookfrom, lookat, vup)
     np.testing.assert_allclose(u, ru, atol=1e-4)
     np.testing.assert_allclose(v, rv, atol=1e-4)
 
@@ -109,15 +120,15 @@ def camera_settings(draw):
     assume(_good_frame(lookfrom, lookat, vup))
     width = draw(st.integers(1, 400))
     height = draw(st.integers(1, 300))
-    return dict(
-        image_width=width,
-        image_height=height,
-        vfov=draw(st.floats(5, 160)),
-        lookfrom=lookfrom,
-        lookat=lookat,
-        vup=vup,
-        focus_dist=draw(st.floats(0.2, 50)),
-    )
+    return {
+        "image_width": width,
+        "image_height": height,
+        "vfov": draw(st.floats(5, 160)),
+        "lookfrom": lookfrom,
+        "lookat": lookat,
+        "vup": vup,
+        "focus_dist": draw(st.floats(0.2, 50)),
+    }
 
 
 @given(camera_settings(), st.data())
@@ -136,7 +147,8 @@ def test_ray_through_pixel_centre_projects_back_to_that_pixel(settings, data):
     assert abs(col - i) < 1e-6 and abs(row - j) < 1e-6
     # the pixel-centre point itself lies on the focus plane
     assert abs((through - cam["center"]) @ basis[2] + settings["focus_dist"]) < 1e-9 * (
-        1 + settings["focus_dist"])
+        1 + settings["focus_dist"]
+    )
 
 
 @given(camera_settings(), st.data())
@@ -163,10 +175,22 @@ def test_world_point_lies_on_the_ray_through_its_projected_pixel(settings, data)
 @pytest.mark.parametrize(
     "settings",
     [
-        dict(image_width=400, vfov=20.0, lookfrom=(3.0, 3.0, 2.0), lookat=(0.0, 0.0, -1.0),
-             focus_dist=10.0),
-        dict(image_width=200, aspect_ratio=1.0, vfov=90.0, lookfrom=(-2.0, 2.0, 1.0),
-             lookat=(0.0, 0.0, -1.0), vup=(0.2, 1.0, 0.1), focus_dist=3.4),
+        {
+            "image_width": 400,
+            "vfov": 20.0,
+            "lookfrom": (3.0, 3.0, 2.0),
+            "lookat": (0.0, 0.0, -1.0),
+            "focus_dist": 10.0,
+        },
+        {
+            "image_width": 200,
+            "aspect_ratio": 1.0,
+            "vfov": 90.0,
+            "lookfrom": (-2.0, 2.0, 1.0),
+            "lookat": (0.0, 0.0, -1.0),
+            "vup": (0.2, 1.0, 0.1),
+            "focus_dist": 3.4,
+        },
     ],
 )
 def test_pinhole_in_float32(settings):
@@ -175,16 +199,23 @@ def test_pinhole_in_float32(settings):
     width = settings["image_width"]
     height = image_height_for(width, settings.get("aspect_ratio", 16 / 9))
     basis = np_basis(settings["lookfrom"], settings["lookat"], settings.get("vup", (0, 1, 0)))
-    for i, j in [(0, 0), (width - 1, 0), (0, height - 1), (width - 1, height - 1),
-                 (width // 2, height // 3)]:
+    for i, j in [
+        (0, 0),
+        (width - 1, 0),
+        (0, height - 1),
+        (width - 1, height - 1),
+        (width // 2, height // 3),
+    ]:
         P = cam["pixel00_loc"] + i * cam["pixel_delta_u"] + j * cam["pixel_delta_v"]
         col, row, _ = np_project(P, settings["lookfrom"], basis, settings["vfov"], width, height)
         assert abs(col - i) < 1e-2 and abs(row - j) < 1e-2
 
 
 def _viewport(cam, width, height):
-    return (np.linalg.norm(cam["pixel_delta_u"]) * width,
-            np.linalg.norm(cam["pixel_delta_v"]) * height)
+    return (
+        np.linalg.norm(cam["pixel_delta_u"]) * width,
+        np.linalg.norm(cam["pixel_delta_v"]) * height,
+    )
 
 
 @pytest.mark.parametrize("focus_dist", [1.0, 3.4, 10.0])
@@ -199,16 +230,19 @@ def test_viewport_size_uses_tan_and_focus_distance(focus_dist):
     # pixel00 is half a pixel inside the top-left corner of the viewport on the focus plane
     corner = cam["center"] - focus_dist * cam["w"] - vw / 2 * cam["u"] + vh / 2 * cam["v"]
     np.testing.assert_allclose(
-        cam["pixel00_loc"], corner + 0.5 * (cam["pixel_delta_u"] + cam["pixel_delta_v"]),
-        atol=1e-5 * focus_dist)
+        cam["pixel00_loc"],
+        corner + 0.5 * (cam["pixel_delta_u"] + cam["pixel_delta_v"]),
+        atol=1e-5 * focus_dist,
+    )
 
 
 def test_vfov_changes_viewport_as_tan_says():
     wide = cam64(initialize(image_width=160, image_height=90, vfov=90.0, focus_dist=2.0))
     narrow = cam64(initialize(image_width=160, image_height=90, vfov=20.0, focus_dist=2.0))
     ratio = np.linalg.norm(wide["pixel_delta_v"]) / np.linalg.norm(narrow["pixel_delta_v"])
-    np.testing.assert_allclose(ratio, math.tan(math.radians(45)) / math.tan(math.radians(10)),
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        ratio, math.tan(math.radians(45)) / math.tan(math.radians(10)), rtol=1e-5
+    )
     _, vh = _viewport(narrow, 160, 90)
     np.testing.assert_allclose(vh, 2 * math.tan(math.radians(10)) * 2.0, rtol=1e-6)
 
@@ -221,8 +255,9 @@ def test_viewport_uses_real_image_ratio_so_pixels_are_square(width, expected_hei
     vw, vh = _viewport(cam, width, expected_height)
     np.testing.assert_allclose(vw / vh, width / expected_height, rtol=1e-6)
     # square pixels, which the aspect_ratio would break whenever int() truncates
-    np.testing.assert_allclose(np.linalg.norm(cam["pixel_delta_u"]),
-                               np.linalg.norm(cam["pixel_delta_v"]), rtol=1e-6)
+    np.testing.assert_allclose(
+        np.linalg.norm(cam["pixel_delta_u"]), np.linalg.norm(cam["pixel_delta_v"]), rtol=1e-6
+    )
 
 
 def test_width_401_really_differs_from_aspect_ratio():
@@ -233,8 +268,16 @@ def test_width_401_really_differs_from_aspect_ratio():
 
 @pytest.mark.parametrize(
     "width, aspect, height",
-    [(400, 16 / 9, 225), (401, 16 / 9, 225), (1, 16 / 9, 1), (100, 1.0, 100), (10, 0.3, 33),
-     (7, 2.0, 3), (3, 4.0, 1), (1920, 16 / 9, 1080)],
+    [
+        (400, 16 / 9, 225),
+        (401, 16 / 9, 225),
+        (1, 16 / 9, 1),
+        (100, 1.0, 100),
+        (10, 0.3, 33),
+        (7, 2.0, 3),
+        (3, 4.0, 1),
+        (1920, 16 / 9, 1080),
+    ],
 )
 def test_image_height_for(width, aspect, height):
     assert image_height_for(width, aspect) == height
@@ -271,9 +314,16 @@ def _focus_plane_coords(cam, origin, direction, i, j, focus_dist):
 def test_get_ray_with_defocus(key, pixel):
     i, j = pixel
     angle, focus_dist = 10.0, 3.4
-    settings = dict(image_width=64, image_height=36, vfov=30.0, lookfrom=(1.0, 2.0, 3.0),
-                    lookat=(0.0, 0.5, -1.0), vup=(0.0, 1.0, 0.0), defocus_angle=angle,
-                    focus_dist=focus_dist)
+    settings = {
+        "image_width": 64,
+        "image_height": 36,
+        "vfov": 30.0,
+        "lookfrom": (1.0, 2.0, 3.0),
+        "lookat": (0.0, 0.5, -1.0),
+        "vup": (0.0, 1.0, 0.0),
+        "defocus_angle": angle,
+        "focus_dist": focus_dist,
+    }
     camera = initialize(**settings)
     assert camera.defocus
     cam = cam64(camera)
@@ -295,8 +345,14 @@ def test_get_ray_with_defocus(key, pixel):
 
 def test_get_ray_without_defocus_starts_exactly_at_centre(key):
     lookfrom = (1.5, -2.0, 7.25)
-    camera = initialize(image_width=32, image_height=24, vfov=60.0, lookfrom=lookfrom,
-                        lookat=(0.0, 0.0, 0.0), focus_dist=5.0)
+    camera = initialize(
+        image_width=32,
+        image_height=24,
+        vfov=60.0,
+        lookfrom=lookfrom,
+        lookat=(0.0, 0.0, 0.0),
+        focus_dist=5.0,
+    )
     assert not camera.defocus
     origin, direction = _rays(camera, key, 5, 17, 2000)
     np.testing.assert_array_equal(origin, np.broadcast_to(np.float32(lookfrom), origin.shape))
@@ -308,8 +364,9 @@ def test_get_ray_without_defocus_starts_exactly_at_centre(key):
 def test_get_ray_direction_reaches_the_jittered_pixel_sample(key):
     """Direction = pixel_sample - origin (not normalised): origin + direction is on the focus
     plane, within the pixel."""
-    camera = initialize(image_width=20, image_height=10, vfov=50.0, focus_dist=2.5,
-                        defocus_angle=3.0)
+    camera = initialize(
+        image_width=20, image_height=10, vfov=50.0, focus_dist=2.5, defocus_angle=3.0
+    )
     cam = cam64(camera)
     origin, direction = _rays(camera, key, 3, 4, 500)
     end = origin + direction
@@ -329,8 +386,16 @@ def test_get_ray_differs_between_keys_and_repeats_for_the_same_key():
 
 # --- checking of concrete input ----------------------------------------------------------------
 
-BASE = dict(image_width=40, image_height=30, vfov=60.0, lookfrom=(0.0, 0.0, 0.0),
-            lookat=(0.0, 0.0, -1.0), vup=(0.0, 1.0, 0.0), defocus_angle=0.0, focus_dist=1.0)
+BASE = {
+    "image_width": 40,
+    "image_height": 30,
+    "vfov": 60.0,
+    "lookfrom": (0.0, 0.0, 0.0),
+    "lookat": (0.0, 0.0, -1.0),
+    "vup": (0.0, 1.0, 0.0),
+    "defocus_angle": 0.0,
+    "focus_dist": 1.0,
+}
 
 
 @pytest.mark.parametrize(
@@ -368,7 +433,7 @@ def test_degenerate_camera_raises_value_error_naming_the_value(name, value):
 
 
 def test_lookfrom_equal_to_lookat_names_both():
-    with pytest.raises(ValueError, match="lookfrom.*lookat") as info:
+    with pytest.raises(ValueError, match=r"lookfrom.*lookat") as info:
         initialize(**dict(BASE, lookfrom=(1.0, 2.0, 3.0), lookat=(1.0, 2.0, 3.0)))
     assert repr((1.0, 2.0, 3.0)) in str(info.value)
 
@@ -388,8 +453,15 @@ def test_valid_edge_values_are_accepted():
 
 def test_under_jit_camera_is_traced_and_not_checked():
     def make(lookfrom, lookat, vfov, focus_dist):
-        cam = initialize(image_width=8, image_height=6, lookfrom=lookfrom, lookat=lookat,
-                         vfov=vfov, focus_dist=focus_dist, defocus_angle=0.0)
+        cam = initialize(
+            image_width=8,
+            image_height=6,
+            lookfrom=lookfrom,
+            lookat=lookat,
+            vfov=vfov,
+            focus_dist=focus_dist,
+            defocus_angle=0.0,
+        )
         return cam.pixel00_loc
 
     f = jax.jit(make)
@@ -397,7 +469,8 @@ def test_under_jit_camera_is_traced_and_not_checked():
     eager = make((1.0, 2.0, 3.0), (0.0, 0.0, 0.0), 45.0, 2.0)
     np.testing.assert_allclose(np.asarray(ok), np.asarray(eager), rtol=1e-5, atol=1e-6)
     # degenerate traced values do not raise (they cannot be checked while tracing)
-    f(jnp.float32([1, 2, 3]), jnp.float32([1, 2, 3]), jnp.float32(0), jnp.float32(-1)).block_until_ready()
+    bad = f(jnp.float32([1, 2, 3]), jnp.float32([1, 2, 3]), jnp.float32(0), jnp.float32(-1))
+    bad.block_until_ready()
 
 
 # --- pytree contract ---------------------------------------------------------------------------
@@ -441,5 +514,5 @@ def test_batched_lookfrom_gives_the_individual_cameras():
     batch = initialize(image_width=16, image_height=9, lookfrom=froms, lookat=(0.0, 0.0, -5.0))
     for n, lf in enumerate(froms):
         one = initialize(image_width=16, image_height=9, lookfrom=lf, lookat=(0.0, 0.0, -5.0))
-        for x, y in zip(jax.tree.leaves(batch), jax.tree.leaves(one)):
+        for x, y in zip(jax.tree.leaves(batch), jax.tree.leaves(one), strict=True):
             np.testing.assert_allclose(np.asarray(x)[n], np.asarray(y), rtol=1e-6, atol=1e-6)

@@ -56,10 +56,14 @@ BAD = [
     (lambda t: ["render", str(t / "in" / "missing.json")], "missing.json"),
     (lambda t: ["render", _scene_file(t, b"\xff\xfe\x00")], "cannot read"),
     (lambda t: ["render", _scene_file(t, "{")], "malformed JSON"),
-    (lambda t: ["render", _scene_file(t, _lesson_doc().replace('"vfov": 20.0', '"vfov": NaN'))],
-     "NaN"),
-    (lambda t: ["render", _scene_file(t, _lesson_doc(lookfron=[1, 2, 3]))],
-     "camera.lookfron: unknown key; did you mean 'lookfrom'?"),
+    (
+        lambda t: ["render", _scene_file(t, _lesson_doc().replace('"vfov": 20.0', '"vfov": NaN'))],
+        "camera.vfov",
+    ),
+    (
+        lambda t: ["render", _scene_file(t, _lesson_doc(lookfron=[1, 2, 3]))],
+        "camera.lookfron: unknown key; did you mean 'lookfrom'?",
+    ),
     (lambda t: ["render", _scene_file(t, _lesson_doc(vfov="wide"))], "camera.vfov"),
     (lambda t: ["render", _scene_file(t, _lesson_doc(vfov=180))], "camera.vfov"),
     (lambda t: ["render", _scene_file(t, _lesson_doc(image_width=0))], "camera.image_width"),
@@ -156,7 +160,8 @@ def test_render_writes_png_and_linear(run_dir, capsys):
     assert linear.shape == (9, 16, 3) and linear.dtype == np.float32
     assert np.all(np.isfinite(linear)) and linear.max() > 0
     # the PNG is the gamma-corrected linear image
-    np.testing.assert_allclose(png[..., :3], np.clip(np.sqrt(linear), 0, 0.999), atol=1 / 255 + 1e-6)
+    expected = np.clip(np.sqrt(linear), 0, 0.999)
+    np.testing.assert_allclose(png[..., :3], expected, atol=1 / 255 + 1e-6)
     assert sorted(p.name for p in run_dir.iterdir()) == ["a.npy", "a.png"]
 
 
@@ -186,14 +191,17 @@ def test_flags_override_the_scene(run_dir, capsys):
     base, vfov, moved = (np.load(f"{name}.npy") for name in ("base", "vfov", "moved"))
     assert not np.array_equal(base, vfov)
     assert not np.array_equal(base, moved)
-    out, _ = _render(capsys, "--width", "8", "--spp", "1", "--max-depth", "2",
-                     "--linear-out", "small.npy")
+    out, _ = _render(
+        capsys, "--width", "8", "--spp", "1", "--max-depth", "2", "--linear-out", "small.npy"
+    )
     assert "(8x4, 1 spp, " in out
     assert np.load("small.npy").shape == (4, 8, 3)
 
 
 def test_scene_file(run_dir, capsys):
-    scene = builtin_scene("white_furnace").with_camera(image_width=8, samples_per_pixel=3, max_depth=4)
+    scene = builtin_scene("white_furnace").with_camera(
+        image_width=8, samples_per_pixel=3, max_depth=4
+    )
     path = run_dir.parent / "in" / "furnace.json"
     save_scene(scene, path)
     out, _ = _render(capsys, str(path))
@@ -225,8 +233,20 @@ def test_progress_in_place_on_a_terminal(run_dir, capsys, monkeypatch):
 
 
 def test_float64(run_dir, capsys):
-    out, _ = _render(capsys, "white_furnace", "--width", "4", "--spp", "1", "--max-depth", "2",
-                     "--precision", "float64", "--linear-out", "x.npy")
+    _render(
+        capsys,
+        "white_furnace",
+        "--width",
+        "4",
+        "--spp",
+        "1",
+        "--max-depth",
+        "2",
+        "--precision",
+        "float64",
+        "--linear-out",
+        "x.npy",
+    )
     assert np.load("x.npy").dtype == np.float32
 
 
@@ -253,16 +273,36 @@ def test_interrupt_between_files_leaves_neither(run_dir, capsys, monkeypatch):
 
 def test_python_m_raytrace(tmp_path):
     root = str(Path(cli.__file__).parents[1])
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
-    result = subprocess.run(
-        [sys.executable, "-m", "raytrace", "render", *TINY, "--out", "x.png", "--linear-out", "x.npy"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
-    )
+    path = [root, os.environ.get("PYTHONPATH")]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, path)))
+
+    def raytrace(*argv):
+        return subprocess.run(
+            [sys.executable, "-m", "raytrace", *argv],
+            cwd=tmp_path,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=False,
+        )
+
+    result = raytrace("render", *TINY, "--out", "x.png", "--linear-out", "x.npy")
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("wrote x.png and x.npy (16x9, 2 spp, ")
     assert np.load(tmp_path / "x.npy").shape == (9, 16, 3)
     assert matplotlib.image.imread(tmp_path / "x.png").shape[:2] == (9, 16)
-    result = subprocess.run([sys.executable, "-m", "raytrace", "render", "--sp", "2"],
-                            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    result = raytrace("render", "--sp", "2")
     assert result.returncode == 2
     assert result.stderr == "raytrace: error: --sp: unknown flag; did you mean --spp?\n"
+
+
+def test_failed_write_exits_1_and_leaves_nothing(run_dir, capsys, monkeypatch):
+    def disk_full(image, path):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(cli, "save_linear", disk_full)
+    status, out, err = _run(capsys, ["render", *TINY, "--linear-out", "x.npy", "--out", "x.png"])
+    assert status == 1 and out == ""
+    assert err.startswith("raytrace: error: cannot write 'x.npy': ") and err.count("\n") == 1
+    assert list(run_dir.iterdir()) == []  # the PNG written first is taken back

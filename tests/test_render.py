@@ -19,8 +19,9 @@ render_module = importlib.import_module("raytrace.render")
 
 
 def furnace(width=48, albedo=0.5, distance=4.0, vfov=40.0):
-    return rt.scene.white_furnace_scene(albedo, image_width=width, lookfrom=(0.0, 0.0, distance),
-                                        vfov=vfov)
+    return rt.scene.white_furnace_scene(
+        albedo, image_width=width, lookfrom=(0.0, 0.0, distance), vfov=vfov
+    )
 
 
 def test_white_furnace_ball_is_exactly_its_albedo(key):
@@ -43,8 +44,14 @@ def test_white_furnace_ball_is_exactly_its_albedo(key):
 
 def test_sky_only_image_equals_gradient_formula(key):
     # One tiny ball behind the camera: every camera ray sees the sky.
-    settings = rt.CameraSettings(image_width=32, aspect_ratio=16 / 9, vfov=70.0,
-                                 lookfrom=(0.0, 0.0, 0.0), lookat=(0.3, 0.4, -1.0), max_depth=5)
+    settings = rt.CameraSettings(
+        image_width=32,
+        aspect_ratio=16 / 9,
+        vfov=70.0,
+        lookfrom=(0.0, 0.0, 0.0),
+        lookat=(0.3, 0.4, -1.0),
+        max_depth=5,
+    )
     scene = Scene(settings, (Sphere((0.0, 0.0, 50.0), 0.1, Lambertian((0.5, 0.5, 0.5))),))
     image = np.asarray(rt.render(None, scene, key, 64, 5))
     # Independent float64 expectation: average the formula over a 16x16 grid inside each pixel.
@@ -52,11 +59,16 @@ def test_sky_only_image_equals_gradient_formula(key):
     sub = (np.arange(16) + 0.5) / 16 - 0.5
     h, w = settings.image_height, settings.image_width
     jj, ii, sy, sx = np.meshgrid(np.arange(h), np.arange(w), sub, sub, indexing="ij")
-    points = (cam.pixel00_loc + (ii + sx)[..., None] * cam.pixel_delta_u
-              + (jj + sy)[..., None] * cam.pixel_delta_v)
+    points = (
+        cam.pixel00_loc
+        + (ii + sx)[..., None] * cam.pixel_delta_u
+        + (jj + sy)[..., None] * cam.pixel_delta_v
+    )
     d = points - cam.center
     a = 0.5 * (d[..., 1] / np.linalg.norm(d, axis=-1) + 1)
-    expected = (1 - a)[..., None] * np.array([1.0, 1.0, 1.0]) + a[..., None] * np.array([0.5, 0.7, 1.0])
+    expected = (1 - a)[..., None] * np.array([1.0, 1.0, 1.0]) + a[..., None] * np.array(
+        [0.5, 0.7, 1.0]
+    )
     expected = expected.mean(axis=(2, 3))
     np.testing.assert_allclose(image, expected, atol=2e-3)
 
@@ -97,8 +109,15 @@ def test_jit_and_no_jit_agree(key):
 
 
 def _runs(scene, precision, seeds, spp, depth):
-    return np.stack([np.asarray(rt.render(None, scene, jax.random.key(s), spp, depth,
-                                          precision=precision), np.float64) for s in seeds])
+    return np.stack(
+        [
+            np.asarray(
+                rt.render(None, scene, jax.random.key(s), spp, depth, precision=precision),
+                np.float64,
+            )
+            for s in seeds
+        ]
+    )
 
 
 def _two_sample_block_z(a, b, block=4):
@@ -106,7 +125,11 @@ def _two_sample_block_z(a, b, block=4):
     h, w = (s - s % block for s in a.shape[1:3])
 
     def blocks(x):
-        return x[:, :h, :w].reshape(x.shape[0], h // block, block, w // block, block, 3).mean(axis=(2, 4))
+        return (
+            x[:, :h, :w]
+            .reshape(x.shape[0], h // block, block, w // block, block, 3)
+            .mean(axis=(2, 4))
+        )
 
     ba, bb = blocks(a), blocks(b)
     var = ba.var(axis=0, ddof=1) / len(ba) + bb.var(axis=0, ddof=1) / len(bb)
@@ -134,19 +157,27 @@ def test_render_returns_linear_float32_image(key):
 def test_moving_the_camera_or_recolouring_never_recompiles():
     scene = rt.builtin_scene("lesson_camera").with_camera(image_width=16)
     rt.render(None, scene, jax.random.key(0), 2, 5)
-    compiled = render_module._advance._cache_size(), render_module._start._cache_size()
+    start, advance, _ = render_module._kernels(
+        render_module.default_shards(), False, render_module.DEFAULT_LANES, "threefry2x32"
+    )
+    compiled = advance._cache_size(), start._cache_size()
     moved = scene.with_camera(lookfrom=(-2.0, 1.0, 3.0), vfov=35.0, focus_dist=3.0)
-    recoloured = Scene(scene.camera, (Sphere((0.0, -100.5, -1.0), 90.0, Lambertian((0.2, 0.9, 0.1))),)
-                       + scene.spheres[1:], rt.ConstantSky((0.3, 0.3, 0.3)))
+    recoloured = Scene(
+        scene.camera,
+        (Sphere((0.0, -100.5, -1.0), 90.0, Lambertian((0.2, 0.9, 0.1))),) + scene.spheres[1:],
+        rt.ConstantSky((0.3, 0.3, 0.3)),
+    )
     for s, seed in ((moved, 1), (recoloured, 2), (scene, 3)):
         rt.render(None, s, jax.random.key(seed), 3, 7)
-    assert (render_module._advance._cache_size(), render_module._start._cache_size()) == compiled
+    assert (advance._cache_size(), start._cache_size()) == compiled
 
 
 def test_render_batch_matches_single_renders(key):
     scene = rt.builtin_scene("lesson_camera").with_camera(image_width=20)
-    cams = [rt.camera_from_settings(scene.with_camera(lookfrom=p).camera)
-            for p in [(3.0, 3.0, 2.0), (-2.0, 2.0, 1.0), (0.0, 1.0, 3.0)]]
+    cams = [
+        rt.camera_from_settings(scene.with_camera(lookfrom=p).camera)
+        for p in [(3.0, 3.0, 2.0), (-2.0, 2.0, 1.0), (0.0, 1.0, 3.0)]
+    ]
     stacked = jax.tree.map(lambda *x: np.stack(x), *cams)
     batch = np.asarray(rt.render_batch(stacked, scene, key, 3, 10))
     assert batch.shape == (3, 11, 20, 3)
@@ -191,8 +222,11 @@ def _block_z(runs, ref_mean, ref_var, spp_ref, block):
     h, w = (s - s % block for s in runs.shape[1:3])
 
     def blocks(x):
-        return x[..., :h, :w, :].reshape(x.shape[:-3] + (h // block, block, w // block, block, 3)).mean(
-            axis=(-4, -2))
+        return (
+            x[..., :h, :w, :]
+            .reshape(x.shape[:-3] + (h // block, block, w // block, block, 3))
+            .mean(axis=(-4, -2))
+        )
 
     n_runs = runs.shape[0]
     ours = blocks(runs)  # [R, h/b, w/b, 3]
@@ -204,14 +238,22 @@ def _block_z(runs, ref_mean, ref_var, spp_ref, block):
 
 @pytest.mark.parametrize(
     "name,width,spp,depth",
-    [("lesson_camera", 48, 256, 50), ("lesson_wide", 48, 256, 50), ("white_furnace", 32, 128, 50),
-     ("final_cover", 40, 48, 50)],
+    [
+        ("lesson_camera", 48, 256, 50),
+        ("lesson_wide", 48, 256, 50),
+        ("white_furnace", 32, 128, 50),
+        ("final_cover", 40, 48, 50),
+    ],
 )
 def test_converged_image_matches_the_books_renderer(name, width, spp, depth):
     scene = rt.builtin_scene(name).with_camera(image_width=width)
     ref_mean, ref_var = render_reference(scene_to_dict(scene), spp, depth, seed=11)
-    runs = np.stack([np.asarray(rt.render(None, scene, jax.random.key(seed), spp // 4, depth), np.float64)
-                     for seed in range(4)])
+    runs = np.stack(
+        [
+            np.asarray(rt.render(None, scene, jax.random.key(seed), spp // 4, depth), np.float64)
+            for seed in range(4)
+        ]
+    )
     z = _block_z(runs, ref_mean, ref_var, spp, block=4)
     z = z[np.isfinite(z)]
     assert np.mean(z**2) < 1.6, f"mean z^2 = {np.mean(z**2):.2f}"

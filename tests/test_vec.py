@@ -39,7 +39,7 @@ def test_cross_matches_numpy(shape_a, shape_b, out):
     a, b = _pair(shape_a, shape_b, seed=RNG_SEED + 1)
     expected = np.cross(a.astype(np.float64), b.astype(np.float64))
     got = np.asarray(vec.cross(a, b))
-    assert got.shape == out + (3,)
+    assert got.shape == (*out, 3)
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
 
 
