@@ -4,6 +4,7 @@ from ._devices import use_all_cpu_cores as _use_all_cpu_cores
 
 _use_all_cpu_cores()
 
+from .cache import enable_compilation_cache as enable_compilation_cache
 from .camera import Camera as Camera
 from .camera import camera_basis as camera_basis
 from .camera import get_ray as get_ray

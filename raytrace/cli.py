@@ -13,12 +13,14 @@ import difflib
 import math
 import os
 import re
+import resource
 import sys
 from pathlib import Path
 
 import jax
 
 from . import __version__
+from .cache import enable_compilation_cache
 from .image import save_linear, save_png
 from .render import Progress, render_with_stats
 from .scene import BUILTIN_SCENES, DEFAULT_SCENE, Scene, SceneError, builtin_scene, load_scene
@@ -348,10 +350,12 @@ def _render(args: argparse.Namespace) -> int:
     except BaseException:  # interrupted between two files: leave neither
         _remove(written)
         raise
+    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
     print(
         f"wrote {' and '.join(str(p) for p in written)} ({camera.image_width}x"
-        f"{camera.image_height}, {camera.samples_per_pixel} spp, {stats.seconds:.2f} s, "
-        f"{_per_second(stats.rays_per_second, 'rays')})"
+        f"{camera.image_height}, {camera.samples_per_pixel} spp; render {stats.seconds:.2f} s, "
+        f"{_per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
+        f"peak memory {peak_mib:.0f} MiB)"
     )
     return 0
 
@@ -371,6 +375,7 @@ def main(argv: list[str] | None = None) -> int:
         args = _parse(argv)
         if isinstance(args, int):
             return args
+        enable_compilation_cache()  # a second run of the same shapes compiles nothing
         return _render(args)
     except UsageError as err:
         print(f"raytrace: error: {err}", file=sys.stderr)

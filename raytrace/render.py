@@ -41,7 +41,7 @@ class Progress(NamedTuple):
     samples_done: int
     samples_total: int
     segments: int  # ray segments traced so far
-    seconds: float  # since the render started (compilation included)
+    seconds: float  # since tracing started (after compilation)
 
 
 class Wavefront(NamedTuple):
@@ -221,9 +221,13 @@ def _check_counts(spp, max_depth) -> tuple[int, int]:
 
 
 class RenderStats(NamedTuple):
+    """``seconds``: tracing time, compilation excluded; ``compile_seconds``: compiling (or
+    fetching from a cache) the kernels; ``segments``: ray segments traced; ``samples``."""
+
     seconds: float
     segments: int
     samples: int
+    compile_seconds: float = 0.0
 
     @property
     def rays_per_second(self) -> float:
@@ -255,13 +259,21 @@ def render_prepared(
             f"{camera.image_width}x{camera.image_height} at {spp} samples per pixel is more than "
             "2^31 samples in one render: use fewer samples and average several renders"
         )
-    t0 = time.perf_counter()
     if batched:
         key = jax.vmap(lambda b: jax.random.fold_in(key, b))(jnp.arange(camera.center.shape[0]))
     impl = str(jax.random.key_impl(key))
     key = jax.random.key_data(key)
     start, advance, shard = _kernels(n_shards, batched, int(lanes), impl)
+    # Compile ahead of time, so the figures separate compiling from tracing (both are cached:
+    # a second render of the same shapes compiles nothing).
+    t_compile = time.perf_counter()
+    if not jax.config.jax_disable_jit:
+        start = start.lower(camera, world, key, spp, max_depth, shard).compile()
     state = start(camera, world, key, spp, max_depth, shard)
+    if not jax.config.jax_disable_jit:
+        advance = advance.lower(camera, world, key, spp, max_depth, 8, shard, state).compile()
+    compile_seconds = time.perf_counter() - t_compile
+    t0 = time.perf_counter()
     steps = 8
     while True:
         t_call = time.perf_counter()
@@ -280,7 +292,9 @@ def render_prepared(
     shape = image.shape[:-2] + (camera.image_height, camera.image_width, 3)
     image = image.reshape(shape).astype(jnp.float32)
     image.block_until_ready()
-    stats = RenderStats(time.perf_counter() - t0, int(np.sum(np.asarray(state.segments))), total)
+    stats = RenderStats(
+        time.perf_counter() - t0, int(np.sum(np.asarray(state.segments))), total, compile_seconds
+    )
     return image, stats
 
 
@@ -294,6 +308,7 @@ def render(
     precision: str = "float32",
     lanes: int = DEFAULT_LANES,
     progress: Callable[[Progress], None] | None = None,
+    naive: bool = False,
 ) -> jax.Array:
     """Render ``scene`` through ``camera`` to a linear float32 image ``[H, W, 3]`` (row 0 the top).
 
@@ -301,6 +316,7 @@ def render(
     computed in float64); ``samples_per_pixel`` and ``max_depth`` default to the scene's. The
     scene is moved into the camera's frame in float64 first (``world.prepare``), then traced in
     ``precision`` ("float32" or "float64"). The same key gives the same image bit for bit.
+    ``naive=True`` renders without raytrace's float32 defences (see ``world.prepare``).
     """
     return render_with_stats(
         camera,
@@ -311,6 +327,7 @@ def render(
         precision=precision,
         lanes=lanes,
         progress=progress,
+        naive=naive,
     )[0]
 
 
@@ -324,16 +341,19 @@ def render_with_stats(
     precision="float32",
     lanes=DEFAULT_LANES,
     progress=None,
+    naive=False,
+    shards=None,
 ) -> tuple[jax.Array, RenderStats]:
-    """``render``, also returning a :class:`RenderStats` (seconds, ray segments, samples)."""
+    """``render``, also returning a :class:`RenderStats` (seconds, ray segments, samples).
+    ``shards`` (default: every device) is how many wavefronts run side by side."""
     spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
     depth = scene.camera.max_depth if max_depth is None else max_depth
     if precision not in ("float32", "float64"):
         raise ValueError(f"precision must be 'float32' or 'float64', got {precision!r}")
     with jax.enable_x64(precision == "float64"):
-        kernel_camera, world = prepare(scene, camera, dtype=jnp.dtype(precision))
+        kernel_camera, world = prepare(scene, camera, dtype=jnp.dtype(precision), naive=naive)
         return render_prepared(
-            kernel_camera, world, key, spp, depth, lanes=lanes, progress=progress
+            kernel_camera, world, key, spp, depth, lanes=lanes, progress=progress, shards=shards
         )
 
 

@@ -55,13 +55,18 @@ class HitRecord(NamedTuple):
     index: jax.Array
 
 
-def sphere_t(spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN) -> jax.Array:
+def sphere_t(
+    spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN, *, textbook: bool = False
+) -> jax.Array:
     """For one ray, the nearest ``t > t_min`` on each sphere, ``[n]`` (``inf`` where none).
 
     ``left`` is the index of the sphere the ray starts on (-1 for a camera ray). Written on
     coordinate arrays (``center[:, 0]``, ...) so that, vmapped over a wavefront of rays, XLA fuses
-    the whole test into one loop over ``[rays, spheres]``.
+    the whole test into one loop over ``[rays, spheres]``. ``textbook=True`` is the book's own
+    test, without either fix (to show, in float32, what they fix).
     """
+    if textbook:
+        return textbook_sphere_t(spheres, ray, t_min)
     (ox, oy, oz), (dx, dy, dz) = _xyz(ray.origin), _xyz(ray.direction)
     ocx, ocy, ocz = _xyz(spheres.center)
     ocx, ocy, ocz = ocx - ox, ocy - oy, ocz - oz
@@ -85,14 +90,29 @@ def sphere_t(spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN) 
     return jnp.where(hits_line & (t > t_min), t, jnp.inf)
 
 
+def textbook_sphere_t(spheres: Spheres, ray: Ray, t_min: float = T_MIN) -> jax.Array:
+    """The book's ``sphere::hit``: ``disc = h² - a c``, then ``(h ∓ sqrt(disc)) / a``."""
+    oc = spheres.center - ray.origin
+    a = dot(ray.direction, ray.direction)
+    h = oc @ ray.direction
+    c = dot(oc, oc) - spheres.radius * spheres.radius
+    disc = h * h - a * c
+    sqrtd = jnp.sqrt(jnp.where(disc > 0, disc, 0.0))
+    near, far = (h - sqrtd) / a, (h + sqrtd) / a
+    t = jnp.where(near > t_min, near, far)
+    return jnp.where((disc >= 0) & (t > t_min), t, jnp.inf)
+
+
 def _xyz(v):
     v = jnp.asarray(v)
     return v[..., 0], v[..., 1], v[..., 2]
 
 
-def hit_spheres(spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN) -> HitRecord:
+def hit_spheres(
+    spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN, *, textbook: bool = False
+) -> HitRecord:
     """The closest hit of one ray among all spheres (the book's ``hittable_list::hit``)."""
-    t_all = sphere_t(spheres, ray, left, t_min)
+    t_all = sphere_t(spheres, ray, left, t_min, textbook=textbook)
     t = jnp.min(t_all)
     hit = t < jnp.inf
     # The first sphere at the closest t. (A min over integers vectorises; argmin does not.)
@@ -109,4 +129,4 @@ def hit_spheres(spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MI
     return HitRecord(hit, t, p, normal, front_face, jnp.where(hit, index, -1).astype(jnp.int32))
 
 
-__all__ = ["T_MIN", "HitRecord", "Spheres", "hit_spheres", "sphere_t"]
+__all__ = ["T_MIN", "HitRecord", "Spheres", "hit_spheres", "sphere_t", "textbook_sphere_t"]

@@ -49,7 +49,7 @@ def bounce(world: World, key: jax.Array, path: Path) -> tuple[Path, jax.Array, j
     miss, else 0); ``done`` is True when the path ended (missed, was absorbed, or ran out of
     depth). The caller must not bounce a path with ``depth <= 0``.
     """
-    rec = hit_spheres(world.spheres, path.ray, path.left)
+    rec = hit_spheres(world.spheres, path.ray, path.left, textbook=world.textbook)
     sky = path.throughput * sky_color(world.sky, path.ray.direction)
     out = scatter(key, world.materials, path.ray.direction, rec, world.kinds)
     depth = path.depth - 1

@@ -30,12 +30,14 @@ from .sphere import Spheres
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class World:
-    """Everything a ray can meet. ``kinds`` (static): which of lambertian, metal, dielectric occur."""
+    """Everything a ray can meet. Static: ``kinds``, which of lambertian, metal and dielectric
+    occur; ``textbook``, whether to use the book's float-naive sphere test (see ``sphere``)."""
 
     spheres: Spheres
     materials: Materials
     sky: Sky
     kinds: tuple[bool, bool, bool] = dataclasses.field(metadata={"static": True})
+    textbook: bool = dataclasses.field(default=False, metadata={"static": True})
 
 
 def camera_from_settings(settings: CameraSettings) -> Camera:
@@ -83,22 +85,37 @@ def _host_arrays(scene: Scene):
 
 
 def prepare(
-    scene: Scene, camera: Camera | None = None, *, dtype=jnp.float32
+    scene: Scene, camera: Camera | None = None, *, dtype=jnp.float32, naive: bool = False
 ) -> tuple[Camera, World]:
     """``(camera, world)`` in the camera's frame, as ``dtype`` arrays ready for ``render``.
 
     ``camera`` defaults to the scene's own settings (computed in float64). It may carry leading
     batch axes (a stack of cameras for ``render_batch``): then every sphere array gets them too,
     one camera frame each. The camera's leaves must be concrete (this runs on the host).
+
+    ``naive=True`` turns raytrace's float32 defences off, to show what they are for: the camera
+    is computed in ``dtype`` and the scene stays in world coordinates, and the kernel uses the
+    book's sphere test (no closest-approach discriminant, no knowledge of the sphere a ray left).
     """
     if camera is None:
-        camera = camera_from_settings(scene.camera)
+        if naive:
+            c = scene.camera
+            camera = initialize(
+                image_width=c.image_width, image_height=c.image_height, vfov=c.vfov,
+                lookfrom=c.lookfrom, lookat=c.lookat, vup=c.vup,
+                defocus_angle=c.defocus_angle, focus_dist=c.focus_dist,
+            )  # fmt: skip
+        else:
+            camera = camera_from_settings(scene.camera)
     cam = jax.tree.map(lambda x: np.asarray(x, np.float64), camera)
     rotation = np.stack([cam.u, cam.v, cam.w], axis=-2)  # [..., 3, 3]: rows u, v, w
     # Re-orthonormalise a float32 camera's basis so the change of frame is a rigid motion.
     q, r = np.linalg.qr(np.swapaxes(rotation, -1, -2))
     rotation = np.swapaxes(q * np.sign(np.diagonal(r, axis1=-2, axis2=-1))[..., None, :], -1, -2)
     origin = cam.center
+    if naive:  # world coordinates: no move, no turn
+        rotation = np.broadcast_to(np.eye(3), rotation.shape)
+        origin = np.zeros_like(origin)
 
     def vector(x):
         return np.einsum("...ij,...j->...i", rotation, x)
@@ -115,7 +132,7 @@ def prepare(
 
     kernel_camera = dataclasses.replace(
         camera,
-        center=cast(np.zeros_like(origin)),
+        center=cast(cam.center - origin),
         pixel00_loc=cast(vector(cam.pixel00_loc - origin)),
         pixel_delta_u=cast(vector(cam.pixel_delta_u)),
         pixel_delta_v=cast(vector(cam.pixel_delta_v)),
@@ -135,6 +152,7 @@ def prepare(
         ),
         sky=Sky(broadcast(bottom), broadcast(top), cast(rotation[..., :, 1])),
         kinds=tuple(bool(np.any(kind == k)) for k in (LAMBERTIAN, METAL, DIELECTRIC)),
+        textbook=naive,
     )
     return kernel_camera, world
 

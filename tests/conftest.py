@@ -1,6 +1,10 @@
 """Shared test set-up: key-reuse checking on, a deterministic hypothesis profile, a key fixture."""
 
 import os
+from pathlib import Path
+
+# The CLI turns on JAX's persistent compilation cache: keep the tests' cache in the checkout.
+os.environ.setdefault("RAYTRACE_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache"))
 
 import jax
 import pytest

@@ -151,8 +151,8 @@ def _render(capsys, *argv):
 
 def test_render_writes_png_and_linear(run_dir, capsys):
     out, err = _render(capsys, *TINY, "--out", "a.png", "--linear-out", "a.npy")
-    assert out.startswith("wrote a.png and a.npy (16x9, 2 spp, ")
-    assert out.count("\n") == 1 and "rays/s)" in out
+    assert out.startswith("wrote a.png and a.npy (16x9, 2 spp; ")
+    assert out.count("\n") == 1 and "rays/s;" in out and "compile" in out and "peak memory" in out
     assert err == ""  # stderr is not a terminal: no progress unless asked
     png = matplotlib.image.imread("a.png")
     assert png.shape[:2] == (9, 16)
@@ -194,7 +194,7 @@ def test_flags_override_the_scene(run_dir, capsys):
     out, _ = _render(
         capsys, "--width", "8", "--spp", "1", "--max-depth", "2", "--linear-out", "small.npy"
     )
-    assert "(8x4, 1 spp, " in out
+    assert "(8x4, 1 spp; " in out
     assert np.load("small.npy").shape == (4, 8, 3)
 
 
@@ -205,10 +205,10 @@ def test_scene_file(run_dir, capsys):
     path = run_dir.parent / "in" / "furnace.json"
     save_scene(scene, path)
     out, _ = _render(capsys, str(path))
-    assert out.startswith("wrote furnace.png (8x8, 3 spp, ")  # the file's stem names it
+    assert out.startswith("wrote furnace.png (8x8, 3 spp; ")  # the file's stem names it
     assert matplotlib.image.imread("furnace.png").shape[:2] == (8, 8)
     out, _ = _render(capsys, str(path), "--spp", "1", "--out", "one.png")
-    assert "(8x8, 1 spp, " in out
+    assert "(8x8, 1 spp; " in out
 
 
 def test_progress(run_dir, capsys):
@@ -289,7 +289,7 @@ def test_python_m_raytrace(tmp_path):
 
     result = raytrace("render", *TINY, "--out", "x.png", "--linear-out", "x.npy")
     assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith("wrote x.png and x.npy (16x9, 2 spp, ")
+    assert result.stdout.startswith("wrote x.png and x.npy (16x9, 2 spp; ")
     assert np.load(tmp_path / "x.npy").shape == (9, 16, 3)
     assert matplotlib.image.imread(tmp_path / "x.png").shape[:2] == (9, 16)
     result = raytrace("render", "--sp", "2")

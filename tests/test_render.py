@@ -154,22 +154,42 @@ def test_render_returns_linear_float32_image(key):
     chex.assert_tree_all_finite(image)
 
 
+class _CompileCounter:
+    """Counts XLA backend compilations while active (in-memory cache hits are not counted)."""
+
+    def __enter__(self):
+        self.count = 0
+
+        def listener(event, duration, **kwargs):
+            if event == "/jax/core/compile/backend_compile_duration":
+                self.count += 1
+
+        self._listener = listener
+        jax.monitoring.register_event_duration_secs_listener(listener)
+        return self
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._listener)
+
+
 def test_moving_the_camera_or_recolouring_never_recompiles():
     scene = rt.builtin_scene("lesson_camera").with_camera(image_width=16)
-    rt.render(None, scene, jax.random.key(0), 2, 5)
-    start, advance, _ = render_module._kernels(
-        render_module.default_shards(), False, render_module.DEFAULT_LANES, "threefry2x32"
-    )
-    compiled = advance._cache_size(), start._cache_size()
+    with _CompileCounter():
+        rt.render(None, scene, jax.random.key(0), 2, 5)
     moved = scene.with_camera(lookfrom=(-2.0, 1.0, 3.0), vfov=35.0, focus_dist=3.0)
     recoloured = Scene(
         scene.camera,
         (Sphere((0.0, -100.5, -1.0), 90.0, Lambertian((0.2, 0.9, 0.1))),) + scene.spheres[1:],
         rt.ConstantSky((0.3, 0.3, 0.3)),
     )
-    for s, seed in ((moved, 1), (recoloured, 2), (scene, 3)):
-        rt.render(None, s, jax.random.key(seed), 3, 7)
-    assert (advance._cache_size(), start._cache_size()) == compiled
+    with _CompileCounter() as later:
+        for s, seed in ((moved, 1), (recoloured, 2), (scene, 3)):
+            rt.render(None, s, jax.random.key(seed), 3, 7)
+    assert later.count == 0
+    # The counter does see compilations: a new image size compiles the kernels again.
+    with _CompileCounter() as resized:
+        rt.render(None, scene.with_camera(image_width=17), jax.random.key(0), 2, 5)
+    assert resized.count >= 2
 
 
 def test_render_batch_matches_single_renders(key):
