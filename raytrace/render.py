@@ -343,15 +343,19 @@ def render_with_stats(
     progress=None,
     naive=False,
     shards=None,
+    specialise=True,
 ) -> tuple[jax.Array, RenderStats]:
     """``render``, also returning a :class:`RenderStats` (seconds, ray segments, samples).
-    ``shards`` (default: every device) is how many wavefronts run side by side."""
+    ``shards`` (default: every device) is how many wavefronts run side by side;
+    ``specialise=False`` uses the general kernel (see ``world.prepare``)."""
     spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
     depth = scene.camera.max_depth if max_depth is None else max_depth
     if precision not in ("float32", "float64"):
         raise ValueError(f"precision must be 'float32' or 'float64', got {precision!r}")
     with jax.enable_x64(precision == "float64"):
-        kernel_camera, world = prepare(scene, camera, dtype=jnp.dtype(precision), naive=naive)
+        kernel_camera, world = prepare(
+            scene, camera, dtype=jnp.dtype(precision), naive=naive, specialise=specialise
+        )
         return render_prepared(
             kernel_camera, world, key, spp, depth, lanes=lanes, progress=progress, shards=shards
         )

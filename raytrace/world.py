@@ -85,7 +85,12 @@ def _host_arrays(scene: Scene):
 
 
 def prepare(
-    scene: Scene, camera: Camera | None = None, *, dtype=jnp.float32, naive: bool = False
+    scene: Scene,
+    camera: Camera | None = None,
+    *,
+    dtype=jnp.float32,
+    naive: bool = False,
+    specialise: bool = True,
 ) -> tuple[Camera, World]:
     """``(camera, world)`` in the camera's frame, as ``dtype`` arrays ready for ``render``.
 
@@ -96,6 +101,10 @@ def prepare(
     ``naive=True`` turns raytrace's float32 defences off, to show what they are for: the camera
     is computed in ``dtype`` and the scene stays in world coordinates, and the kernel uses the
     book's sphere test (no closest-approach discriminant, no knowledge of the sphere a ray left).
+
+    ``specialise=False`` builds the general kernel instead of one for this scene: every material
+    kind and the defocus disk are computed whether the scene needs them or not (the same image;
+    for measuring what specialisation saves).
     """
     if camera is None:
         if naive:
@@ -132,6 +141,7 @@ def prepare(
 
     kernel_camera = dataclasses.replace(
         camera,
+        defocus=camera.defocus or not specialise,
         center=cast(cam.center - origin),
         pixel00_loc=cast(vector(cam.pixel00_loc - origin)),
         pixel_delta_u=cast(vector(cam.pixel_delta_u)),
@@ -151,7 +161,9 @@ def prepare(
             broadcast(ri),
         ),
         sky=Sky(broadcast(bottom), broadcast(top), cast(rotation[..., :, 1])),
-        kinds=tuple(bool(np.any(kind == k)) for k in (LAMBERTIAN, METAL, DIELECTRIC)),
+        kinds=tuple(
+            bool(np.any(kind == k)) or not specialise for k in (LAMBERTIAN, METAL, DIELECTRIC)
+        ),
         textbook=naive,
     )
     return kernel_camera, world
