@@ -48,50 +48,51 @@ class Wavefront(NamedTuple):
     """One shard's state: ``lanes`` paths in flight and the image being accumulated.
 
     A shard traces the samples ``s = k * n_shards + shard`` for ``k = 0, 1, ...``; with one
-    device there is one shard and ``s = k``.
+    device there is one shard and ``s = k``. Sample ``s`` is pixel ``s % P`` of camera
+    ``(s // P) % B``, that camera's sample number ``s // (P B)`` (``P`` pixels, ``B`` cameras).
     """
 
-    sample: (
-        jax.Array
-    )  # [lanes] int32: k of the sample each lane traces (>= the shard's total: idle)
+    sample: jax.Array  # [lanes] int32: k of each lane's sample (>= the shard's total: idle)
     path: Path  # [lanes] paths
     k_path: jax.Array  # [lanes, ...] raw key data of the paths' bounces (see _start_paths)
     bounces: jax.Array  # [lanes] int32: segments traced so far on this path
     next_sample: jax.Array  # int32: the first k not yet started
     finished: jax.Array  # int32: samples completed
     segments: jax.Array  # float32: ray segments traced (for rays/s)
-    image: jax.Array  # [P, 3]: the sum of finished samples' radiance
+    image: jax.Array  # [B * P, 3]: the sum of finished samples' radiance
 
 
 class _Plan(NamedTuple):
-    """What a shard's functions share: its sizes and the render's key."""
+    """What a shard's functions share: its sizes and the render's keys (one per camera)."""
 
     total: jax.Array  # samples in this shard
     shard: jax.Array
     n_shards: int
     max_depth: jax.Array
-    key_data: jax.Array  # the key as raw data (see key())
+    key_data: jax.Array  # [B, ...]: the cameras' keys as raw data (see keys())
     impl: str
 
-    def key(self) -> jax.Array:
-        # Rewrapped where it is used: a key array that crosses into shard_map or a loop is
+    def keys(self) -> jax.Array:
+        # Rewrapped where they are used: a key array that crosses into shard_map or a loop is
         # taken by the key-reuse checker as consumed, though it is only ever folded.
         return jax.random.wrap_key_data(self.key_data, impl=self.impl)
 
 
+def _n_pixels(camera: Camera) -> int:
+    return camera.image_width * camera.image_height
+
+
 def _start_paths(camera: Camera, plan: _Plan, k):
     """Camera paths for the shard's sample numbers ``k: [lanes]``."""
-    n_pixels = camera.image_width * camera.image_height
+    n_pixels, n_cameras = _n_pixels(camera), camera.center.shape[0]
     sample = k * plan.n_shards + plan.shard
-    pixel = sample % n_pixels
-    k_camera, k_path = jax.vmap(sample_keys, in_axes=(None, 0, 0))(
-        plan.key(), pixel, sample // n_pixels
+    pixel, rest = sample % n_pixels, sample // n_pixels
+    b = rest % n_cameras
+    k_camera, k_path = jax.vmap(sample_keys)(plan.keys()[b], pixel, rest // n_cameras)
+    lane_camera = jax.tree.map(lambda x: x[b], camera)  # each lane's own camera
+    ray = jax.vmap(get_ray)(
+        lane_camera, k_camera, pixel % camera.image_width, pixel // camera.image_width
     )
-    ray = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
-        camera, k_camera, pixel % camera.image_width, pixel // camera.image_width
-    )
-    # Carried as raw key data: a key array inside jnp.where would count as used by the
-    # key-reuse checker, though each lane's key is only ever folded, never drawn from.
     return jax.vmap(camera_path, in_axes=(0, None))(ray, plan.max_depth), jax.random.key_data(
         k_path
     )
@@ -104,7 +105,7 @@ def _select(mask, a, b):
 
 
 def _plan(camera: Camera, key_data, impl, spp, max_depth, shard, n_shards: int) -> _Plan:
-    total = spp * camera.image_width * camera.image_height
+    total = spp * _n_pixels(camera) * camera.center.shape[0]
     return _Plan(
         (total - shard + n_shards - 1) // n_shards,
         shard,
@@ -116,29 +117,30 @@ def _plan(camera: Camera, key_data, impl, spp, max_depth, shard, n_shards: int) 
 
 
 def _init(camera: Camera, world: World, plan: _Plan, lanes: int) -> Wavefront:
-    n_pixels = camera.image_width * camera.image_height
-    k = jnp.arange(lanes, dtype=jnp.int32)
-    path, k_path = _start_paths(camera, plan, jnp.minimum(k, plan.total))
+    k = jnp.minimum(jnp.arange(lanes, dtype=jnp.int32), plan.total)
+    path, k_path = _start_paths(camera, plan, k)
     return Wavefront(
-        sample=jnp.minimum(k, plan.total),
+        sample=k,
         path=path,
         k_path=k_path,
         bounces=jnp.zeros(lanes, jnp.int32),
         next_sample=jnp.minimum(jnp.int32(lanes), plan.total),
         finished=jnp.int32(0),
         segments=jnp.float32(0),
-        image=jnp.zeros((n_pixels, 3), world.spheres.radius.dtype),
+        image=jnp.zeros(
+            (_n_pixels(camera) * camera.center.shape[0], 3), world.spheres.radius.dtype
+        ),
     )
 
 
 def _step(camera: Camera, world: World, plan: _Plan, state: Wavefront) -> Wavefront:
-    n_pixels = camera.image_width * camera.image_height
+    n_images = state.image.shape[0]  # B * P: camera b's pixel p is row b * P + p
     active = state.sample < plan.total
     k_path = jax.random.wrap_key_data(state.k_path, impl=plan.impl)
     keys = jax.vmap(jax.random.fold_in)(k_path, state.bounces)
     path, radiance, done = jax.vmap(bounce, in_axes=(None, 0, 0))(world, keys, state.path)
-    pixel = (state.sample * plan.n_shards + plan.shard) % n_pixels
-    target = jnp.where(active, pixel, n_pixels)  # idle lanes: out of range, dropped
+    row = (state.sample * plan.n_shards + plan.shard) % n_images
+    target = jnp.where(active, row, n_images)  # idle lanes: out of range, dropped
     image = state.image.at[target].add(radiance, mode="drop")
     ended = done & active
     # Lanes whose path ended take the next samples in line, in lane order.
@@ -174,26 +176,33 @@ def _advance(camera, world, plan: _Plan, steps, state: Wavefront) -> Wavefront:
     return state
 
 
+def _one_shard(run, shard, *state):
+    """``run`` on this device's one shard (a leading axis of 1): indexed rather than vmapped,
+    so that XLA updates the image in place instead of copying it at every step."""
+    out = run(shard[0], *(jax.tree.map(lambda x: x[0], s) for s in state))
+    return jax.tree.map(lambda x: x[None], out)
+
+
 @functools.cache
-def _kernels(n_shards: int, batched: bool, lanes: int, impl: str):
-    """``(start, advance, shard_ids)``, jitted, over a leading axis of shards (one per device): each device
-    runs its own wavefront loop, with no communication until the images are summed."""
+def _kernels(n_shards: int, lanes: int, impl: str):
+    """``(start, advance, shard_ids)``, jitted, over a leading axis of shards (one per device):
+    each device runs its own wavefront loop, with no communication until the images are summed.
+    The camera has a leading axis ``B`` (one camera: ``B = 1``)."""
 
-    def start(camera, world, key, spp, max_depth, shard):
-        def run(c, w, k, sh):
-            return _init(c, w, _plan(c, k, impl, spp, max_depth, sh, n_shards), lanes)
+    def start(camera, world, key_data, spp, max_depth, shard):
+        def run(sh):
+            return _init(
+                camera, world, _plan(camera, key_data, impl, spp, max_depth, sh, n_shards), lanes
+            )
 
-        if batched:  # a stack of cameras, each with its own world frame and key
-            run = jax.vmap(run, in_axes=(0, 0, 0, None))
-        return jax.vmap(run, in_axes=(None, None, None, 0))(camera, world, key, shard)
+        return _one_shard(run, shard)
 
-    def advance(camera, world, key, spp, max_depth, steps, shard, state):
-        def run(c, w, k, sh, st):
-            return _advance(c, w, _plan(c, k, impl, spp, max_depth, sh, n_shards), steps, st)
+    def advance(camera, world, key_data, spp, max_depth, steps, shard, state):
+        def run(sh, st):
+            plan = _plan(camera, key_data, impl, spp, max_depth, sh, n_shards)
+            return _advance(camera, world, plan, steps, st)
 
-        if batched:
-            run = jax.vmap(run, in_axes=(0, 0, 0, None, 0))
-        return jax.vmap(run, in_axes=(None, None, None, 0, 0))(camera, world, key, shard, state)
+        return _one_shard(run, shard, state)
 
     shard = jnp.arange(n_shards, dtype=jnp.int32)
     if n_shards > 1:
@@ -245,25 +254,39 @@ def render_prepared(
     progress: Callable[[Progress], None] | None = None,
     batched: bool = False,
     shards: int | None = None,
+    keys: jax.Array | None = None,
 ) -> tuple[jax.Array, RenderStats]:
     """Render an already prepared ``(camera, world)``; see ``render``. Returns the linear image
-    ``[H, W, 3]`` (``[B, H, W, 3]`` when ``batched``) and timing figures."""
+    ``[H, W, 3]`` (``[B, H, W, 3]`` when ``batched``) and timing figures. When ``batched``,
+    camera ``b`` draws from ``fold_in(key, b)``, or from ``keys[b]`` if ``keys`` (a ``[B]`` key
+    array) is given; ``key`` is then unused."""
     spp, max_depth = _check_counts(samples_per_pixel, max_depth)
     if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
         raise ValueError(f"lanes must be a whole number >= 1, got {lanes!r}")
     n_shards = default_shards() if shards is None else int(shards)
-    n_pixels = camera.image_width * camera.image_height
-    total = spp * n_pixels
+    if not batched:  # one camera is a batch of one
+        camera = jax.tree.map(lambda x: x[None], camera)
+    n_cameras = camera.center.shape[0]
+    total = spp * _n_pixels(camera) * n_cameras
     if total >= 2**31 - 2 * lanes * n_shards:
         raise ValueError(
-            f"{camera.image_width}x{camera.image_height} at {spp} samples per pixel is more than "
-            "2^31 samples in one render: use fewer samples and average several renders"
+            f"{n_cameras} x {camera.image_width}x{camera.image_height} at {spp} samples per "
+            "pixel is more than 2^31 samples in one render: use fewer samples and average "
+            "several renders"
         )
-    if batched:
-        key = jax.vmap(lambda b: jax.random.fold_in(key, b))(jnp.arange(camera.center.shape[0]))
-    impl = str(jax.random.key_impl(key))
-    key = jax.random.key_data(key)
-    start, advance, shard = _kernels(n_shards, batched, int(lanes), impl)
+    if keys is not None:
+        if not batched or jnp.shape(keys) != (n_cameras,):
+            raise ValueError(
+                "keys needs batched=True and one key per camera (shape [B]), got shape "
+                f"{jnp.shape(keys)} for {n_cameras} cameras"
+            )
+    elif batched:
+        keys = jax.vmap(lambda b: jax.random.fold_in(key, b))(jnp.arange(n_cameras))
+    else:
+        keys = key[None]
+    impl = str(jax.random.key_impl(keys))
+    key = jax.random.key_data(keys)
+    start, advance, shard = _kernels(n_shards, int(lanes), impl)
     # Compile ahead of time, so the figures separate compiling from tracing (both are cached:
     # a second render of the same shapes compiles nothing).
     t_compile = time.perf_counter()
@@ -278,8 +301,7 @@ def render_prepared(
     while True:
         t_call = time.perf_counter()
         state = advance(camera, world, key, spp, max_depth, steps, shard, state)
-        finished = np.asarray(state.finished)
-        done = int(np.sum(finished) if not batched else np.min(np.sum(finished, axis=0)))
+        done = int(np.sum(np.asarray(state.finished)))
         call_seconds = time.perf_counter() - t_call
         if progress is not None:
             segments = int(np.sum(np.asarray(state.segments)))
@@ -289,8 +311,8 @@ def render_prepared(
         # Aim for about a quarter of a second per call: responsive progress, negligible overhead.
         steps = int(np.clip(steps * 0.25 / max(call_seconds, 1e-3), 1, 4096))
     image = jnp.sum(state.image, axis=0) / spp  # the shards' partial sums
-    shape = image.shape[:-2] + (camera.image_height, camera.image_width, 3)
-    image = image.reshape(shape).astype(jnp.float32)
+    image = image.reshape(n_cameras, camera.image_height, camera.image_width, 3)
+    image = (image if batched else image[0]).astype(jnp.float32)
     image.block_until_ready()
     stats = RenderStats(
         time.perf_counter() - t0, int(np.sum(np.asarray(state.segments))), total, compile_seconds
@@ -394,6 +416,21 @@ def render_per_ray(
     spp, depth = _check_counts(spp, depth)
     kernel_camera, world = prepare(scene, camera)
     return _render_per_ray(kernel_camera, world, key, spp, depth)
+
+
+def render_per_ray_compiled(scene: Scene, samples_per_pixel: int, max_depth: int, camera=None):
+    """``(run, compile_seconds)``: ``render_per_ray`` compiled ahead of time for these sizes, and
+    ``run(key) -> image``, so a benchmark can time compiling and tracing apart."""
+    spp, depth = _check_counts(samples_per_pixel, max_depth)
+    kernel_camera, world = prepare(scene, camera)
+    t0 = time.perf_counter()
+    compiled = _render_per_ray.lower(kernel_camera, world, jax.random.key(0), spp, depth).compile()
+    compile_seconds = time.perf_counter() - t0
+
+    def run(key):
+        return compiled(kernel_camera, world, key, depth).block_until_ready()
+
+    return run, compile_seconds
 
 
 @functools.partial(jax.jit, static_argnames=("spp",))

@@ -94,9 +94,9 @@ def prepare(
 ) -> tuple[Camera, World]:
     """``(camera, world)`` in the camera's frame, as ``dtype`` arrays ready for ``render``.
 
-    ``camera`` defaults to the scene's own settings (computed in float64). It may carry leading
-    batch axes (a stack of cameras for ``render_batch``): then every sphere array gets them too,
-    one camera frame each. The camera's leaves must be concrete (this runs on the host).
+    ``camera`` defaults to the scene's own settings (computed in float64). It may be a stack of
+    cameras (leading axis ``B``, for ``render_batch``): they then share the first camera's frame
+    and one world. The camera's leaves must be concrete (this runs on the host).
 
     ``naive=True`` turns raytrace's float32 defences off, to show what they are for: the camera
     is computed in ``dtype`` and the scene stays in world coordinates, and the kernel uses the
@@ -117,32 +117,27 @@ def prepare(
         else:
             camera = camera_from_settings(scene.camera)
     cam = jax.tree.map(lambda x: np.asarray(x, np.float64), camera)
-    rotation = np.stack([cam.u, cam.v, cam.w], axis=-2)  # [..., 3, 3]: rows u, v, w
+    # The frame: the camera's own; for a stack of cameras, the first one's (all share the world).
+    first = jax.tree.map(lambda x: x.reshape(-1, 3)[0], cam)
+    rotation = np.stack([first.u, first.v, first.w])  # rows u, v, w
     # Re-orthonormalise a float32 camera's basis so the change of frame is a rigid motion.
-    q, r = np.linalg.qr(np.swapaxes(rotation, -1, -2))
-    rotation = np.swapaxes(q * np.sign(np.diagonal(r, axis1=-2, axis2=-1))[..., None, :], -1, -2)
-    origin = cam.center
+    q, r = np.linalg.qr(rotation.T)
+    rotation = (q * np.sign(np.diag(r))).T
+    origin = first.center
     if naive:  # world coordinates: no move, no turn
-        rotation = np.broadcast_to(np.eye(3), rotation.shape)
-        origin = np.zeros_like(origin)
+        rotation, origin = np.eye(3), np.zeros(3)
 
     def vector(x):
-        return np.einsum("...ij,...j->...i", rotation, x)
-
-    centers, radii, kind, albedo, fuzz, ri, bottom, top = _host_arrays(scene)
-    batch = origin.shape[:-1]
-    local_centers = np.einsum("...ij,...nj->...ni", rotation, centers - origin[..., None, :])
+        return x @ rotation.T
 
     def cast(x):
         return jnp.asarray(x, dtype)
 
-    def broadcast(x):
-        return cast(np.broadcast_to(x, batch + x.shape))
-
+    centers, radii, kind, albedo, fuzz, ri, bottom, top = _host_arrays(scene)
     kernel_camera = dataclasses.replace(
         camera,
         defocus=camera.defocus or not specialise,
-        center=cast(cam.center - origin),
+        center=cast(vector(cam.center - origin)),
         pixel00_loc=cast(vector(cam.pixel00_loc - origin)),
         pixel_delta_u=cast(vector(cam.pixel_delta_u)),
         pixel_delta_v=cast(vector(cam.pixel_delta_v)),
@@ -153,14 +148,9 @@ def prepare(
         defocus_disk_v=cast(vector(cam.defocus_disk_v)),
     )
     world = World(
-        spheres=Spheres(cast(local_centers), broadcast(radii)),
-        materials=Materials(
-            jnp.asarray(np.broadcast_to(kind, batch + kind.shape)),
-            broadcast(albedo),
-            broadcast(fuzz),
-            broadcast(ri),
-        ),
-        sky=Sky(broadcast(bottom), broadcast(top), cast(rotation[..., :, 1])),
+        spheres=Spheres(cast(vector(centers - origin)), cast(radii)),
+        materials=Materials(jnp.asarray(kind), cast(albedo), cast(fuzz), cast(ri)),
+        sky=Sky(cast(bottom), cast(top), cast(rotation[:, 1])),
         kinds=tuple(
             bool(np.any(kind == k)) or not specialise for k in (LAMBERTIAN, METAL, DIELECTRIC)
         ),
