@@ -4,6 +4,11 @@ from ._devices import use_all_cpu_cores as _use_all_cpu_cores
 
 _use_all_cpu_cores()
 
+from .batch import cameras_from_json as cameras_from_json
+from .batch import loop_render as loop_render
+from .batch import orbit_cameras as orbit_cameras
+from .batch import render_seeds as render_seeds
+from .batch import write_frames as write_frames
 from .cache import enable_compilation_cache as enable_compilation_cache
 from .camera import Camera as Camera
 from .camera import camera_basis as camera_basis

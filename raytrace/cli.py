@@ -1,4 +1,4 @@
-"""The command line: ``raytrace render [SCENE] [flags]``.
+"""The command line: ``raytrace render [SCENE] [flags]``, ``raytrace batch [SCENE] [flags]``.
 
 Argument parsing, validation and exit codes only; the work is done by library functions
 (``scene.builtin_scene``/``load_scene``, ``Scene.with_camera``, ``render.render_with_stats``,
@@ -20,13 +20,14 @@ from pathlib import Path
 import jax
 
 from . import __version__
+from .batch import cameras_from_json, orbit_cameras, render_batch_with_stats, write_frames
 from .cache import enable_compilation_cache
 from .image import save_linear, save_png
 from .render import Progress, render_with_stats
 from .scene import BUILTIN_SCENES, DEFAULT_SCENE, Scene, SceneError, builtin_scene, load_scene
 
-COMMANDS = ("render",)
-RESERVED = ("bench", "batch", "stress", "grade")  # names kept for commands still to come
+COMMANDS = ("render", "batch", "bench")
+RESERVED = ("stress", "grade")  # names kept for commands still to come
 PRECISIONS = ("float32", "float64")
 
 # Camera flags and the scene keys (``camera.<key>``) they set.
@@ -113,7 +114,75 @@ def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         action="store_true",
         help="report progress on stderr (on by default when it is a terminal)",
     )
+    _add_batch_parser(commands)
+    _add_bench_parser(commands)
     return parser, render
+
+
+def _add_bench_parser(commands) -> argparse.ArgumentParser:
+    bench = commands.add_parser(
+        "bench",
+        allow_abbrev=False,
+        help="time against error: the renderer and its variants, measured side by side",
+        description="Render lesson_camera and final_cover at 400x225 with increasing spp, with "
+        "the production wavefront and its variants (per-ray vmap, float64, general kernel, "
+        "batch against loop), and write DIR/time_vs_error.json, .md and .png.",
+    )
+    size = bench.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="fewer samples: within 5 minutes")
+    size.add_argument("--smoke", action="store_true", help="tiny images: a check that it runs")
+    bench.add_argument("--out", metavar="DIR", default="bench", help="output folder (bench)")
+    return bench
+
+
+def _add_batch_parser(commands) -> argparse.ArgumentParser:
+    batch = commands.add_parser(
+        "batch",
+        allow_abbrev=False,
+        help="render many views of a scene in one call: PNG frames, a GIF and a contact sheet",
+        description="Render a built-in scene or a scene file through many cameras in one call: "
+        "an orbit around the scene's lookat, or the cameras of a JSON file (a list of objects "
+        "with the scene format's camera keys lookfrom, lookat, vup, vfov, defocus_angle, "
+        "focus_dist). Writes DIR/<scene>_000.png ..., DIR/<scene>.gif and DIR/<scene>_sheet.png.",
+    )
+    batch.add_argument(
+        "scene",
+        nargs="?",
+        default=DEFAULT_SCENE,
+        metavar="SCENE",
+        help=f"a built-in scene ({', '.join(BUILTIN_SCENES)}; default "
+        f"{DEFAULT_SCENE}) or a scene file",
+    )
+    views = batch.add_mutually_exclusive_group()
+    views.add_argument(
+        "--orbit",
+        metavar="N",
+        help="N views circling the scene's lookat about vup, at its camera's distance and height",
+    )
+    views.add_argument("--cameras", metavar="FILE.json", help="the views of a JSON list of cameras")
+    batch.add_argument("--spp", metavar="N", help="samples per pixel")
+    batch.add_argument("--max-depth", metavar="D", help="ray bounces before a path returns black")
+    batch.add_argument("--seed", metavar="S", default="0", help="PRNG seed, 0 <= S < 2^32 (0)")
+    batch.add_argument(
+        "--width",
+        metavar="W",
+        help="image width, keeping the aspect ratio (an image size in the cameras file wins)",
+    )
+    batch.add_argument("--out", metavar="DIR", help="the folder to write (default <scene>_frames)")
+    batch.add_argument(
+        "--progress",
+        action="store_true",
+        help="report progress on stderr (on by default when it is a terminal)",
+    )
+    return batch
+
+
+def _subparser(parser: argparse.ArgumentParser, command: str | None) -> argparse.ArgumentParser:
+    """The parser of ``command`` (``parser`` itself when there is no command)."""
+    for action in parser._actions:
+        if command and isinstance(action, argparse._SubParsersAction):
+            return action.choices.get(command, parser)
+    return parser
 
 
 def _join_negative_values(argv: list[str], parser: argparse.ArgumentParser) -> list[str]:
@@ -148,7 +217,7 @@ def _parse(argv: list[str]) -> argparse.Namespace | int:
         word = extras[0]
         if not word.startswith("-"):
             raise UsageError(f"unexpected argument {word!r}")
-        options = render._option_string_actions if args.command else parser._option_string_actions
+        options = _subparser(parser, args.command)._option_string_actions
         flag = word.split("=", 1)[0]
         raise UsageError(f"{flag}: unknown flag{_near(flag, options)}")
     if args.command is None:
@@ -203,7 +272,7 @@ def _camera_changes(args: argparse.Namespace) -> dict[str, tuple[str, object]]:
     """``{scene key: (flag, value)}`` for every camera flag given."""
     changes = {}
     for flag, key in CAMERA_FLAGS.items():
-        text = getattr(args, flag[2:].replace("-", "_"))
+        text = getattr(args, flag[2:].replace("-", "_"), None)  # batch has fewer flags
         if text is None:
             continue
         if flag in VECTOR_FLAGS:
@@ -368,6 +437,103 @@ def _remove(paths: list[Path]) -> None:
             pass
 
 
+def _batch(args: argparse.Namespace) -> int:
+    scene, name = _load(args.scene)
+    scene = _apply(scene, _camera_changes(args))
+    seed = _seed(args.seed)
+    if args.orbit is not None:
+        n = _whole("--orbit", args.orbit)
+        if isinstance(n, float) and n.is_integer():
+            n = int(n)
+        if isinstance(n, float) or n < 1:
+            raise UsageError(f"--orbit: expected a whole number >= 1, got {args.orbit!r}")
+        c = scene.camera
+        if n * c.samples_per_pixel * c.image_width * c.image_height >= 2**31:  # before any work
+            raise UsageError(
+                f"--orbit: {n} views of {c.image_width}x{c.image_height} at "
+                f"{c.samples_per_pixel} spp is more than 2^31 samples in one batch"
+            )
+        try:
+            cameras = orbit_cameras(scene.camera, n)
+        except ValueError as err:
+            raise UsageError(f"--orbit: {err}") from None
+    elif args.cameras is not None:
+        try:
+            cameras = cameras_from_json(args.cameras, scene.camera)
+        except SceneError as err:
+            raise UsageError(f"--cameras: {err}") from None
+    else:
+        raise UsageError("--orbit/--cameras: give one of them (--orbit N or --cameras FILE.json)")
+    out = Path(f"{name}_frames" if args.out is None else args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} exists and is not a folder")
+    folder = out if out.is_dir() else out.parent
+    if not folder.is_dir():
+        raise UsageError(f"--out: folder {str(folder)!r} does not exist (for {str(out)!r})")
+    if not os.access(folder, os.W_OK):
+        raise UsageError(f"--out: cannot write in folder {str(folder)!r}")
+
+    camera = scene.camera
+    progress = _Progress(sys.stderr) if args.progress or sys.stderr.isatty() else None
+    try:
+        images, stats = render_batch_with_stats(
+            cameras,
+            scene,
+            jax.random.key(seed),
+            camera.samples_per_pixel,
+            camera.max_depth,
+            progress=progress,
+        )
+    except ValueError as err:  # a render the library refuses (e.g. over 2^31 samples)
+        raise UsageError(str(err)) from None
+    except KeyboardInterrupt:
+        if progress is not None and progress.in_place and progress.width:
+            sys.stderr.write("\n")
+        raise
+
+    created = not out.exists()  # the folder is made only now, and taken back on failure
+    try:
+        out.mkdir(exist_ok=True)
+        frames = write_frames(images, out, name)  # all files or none
+    except BaseException as err:
+        if created:
+            try:
+                out.rmdir()
+            except OSError:
+                pass
+        if not isinstance(err, (OSError, ValueError)):
+            raise
+        print(f"raytrace: error: cannot write in {str(out)!r}: {err}", file=sys.stderr)
+        return 1
+    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
+    n, first, last = len(frames.frames), frames.frames[0], frames.frames[-1]
+    pngs = f"1 frame {first}" if n == 1 else f"{n} frames {first} ... {last}"
+    print(
+        f"wrote {pngs}, "
+        f"{frames.gif} and {frames.sheet} ({cameras.image_width}x{cameras.image_height}, "
+        f"{camera.samples_per_pixel} spp; render {stats.seconds:.2f} s, "
+        f"{_per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
+        f"peak memory {peak_mib:.0f} MiB)"
+    )
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from . import bench
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} is not a folder")
+    if not out.parent.is_dir():
+        raise UsageError(f"--out: folder {str(out.parent)!r} does not exist")
+    config = bench.SMOKE if args.smoke else bench.QUICK if args.quick else bench.FULL
+    result = bench.run(config)
+    paths = bench.write(result, out)
+    sys.stdout.write(bench.markdown(result))
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -376,6 +542,10 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(args, int):
             return args
         enable_compilation_cache()  # a second run of the same shapes compiles nothing
+        if args.command == "batch":
+            return _batch(args)
+        if args.command == "bench":
+            return _bench(args)
         return _render(args)
     except UsageError as err:
         print(f"raytrace: error: {err}", file=sys.stderr)

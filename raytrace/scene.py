@@ -335,11 +335,16 @@ def scene_from_dict(obj: Any) -> Scene:
     )
 
 
+def _as_list(x):
+    """A vector as a JSON list; anything else as it is, for validation to name."""
+    return list(x) if isinstance(x, (list, tuple, np.ndarray)) else x
+
+
 def _material_to_dict(m: Material) -> dict:
     if isinstance(m, Lambertian):
-        return {"type": "lambertian", "albedo": list(m.albedo)}
+        return {"type": "lambertian", "albedo": _as_list(m.albedo)}
     if isinstance(m, Metal):
-        return {"type": "metal", "albedo": list(m.albedo), "fuzz": m.fuzz}
+        return {"type": "metal", "albedo": _as_list(m.albedo), "fuzz": m.fuzz}
     return {"type": "dielectric", "refraction_index": m.refraction_index}
 
 
@@ -353,20 +358,20 @@ def scene_to_dict(scene: Scene) -> dict:
         camera["image_height"] = c.height
     camera.update(
         vfov=c.vfov,
-        lookfrom=list(c.lookfrom),
-        lookat=list(c.lookat),
-        vup=list(c.vup),
+        lookfrom=_as_list(c.lookfrom),
+        lookat=_as_list(c.lookat),
+        vup=_as_list(c.vup),
         defocus_angle=c.defocus_angle,
         focus_dist=c.focus_dist,
         samples_per_pixel=c.samples_per_pixel,
         max_depth=c.max_depth,
     )
     if isinstance(scene.sky, ConstantSky):
-        sky = {"type": "constant", "color": list(scene.sky.color)}
+        sky = {"type": "constant", "color": _as_list(scene.sky.color)}
     else:
-        sky = {"type": "gradient", "bottom": list(scene.sky.bottom), "top": list(scene.sky.top)}
+        sky = {"type": "gradient", "bottom": _as_list(scene.sky.bottom), "top": _as_list(scene.sky.top)}
     spheres = [
-        {"center": list(s.center), "radius": s.radius, "material": _material_to_dict(s.material)}
+        {"center": _as_list(s.center), "radius": s.radius, "material": _material_to_dict(s.material)}
         for s in scene.spheres
     ]
     return {"format": FORMAT, "camera": camera, "sky": sky, "spheres": spheres}

@@ -70,7 +70,9 @@ BAD = [
     # built-in scenes and commands
     (["render", "lesson_camra"], "did you mean 'lesson_camera'?"),
     (["rendr"], "did you mean render?"),
-    (["bench"], "bench"),
+    (["grade"], "grade"),
+    (["bench", "--quik"], "did you mean --quick?"),
+    (["bench", "--quick", "--smoke"], "--smoke"),
     ([], "missing command"),
     (["--spp", "2"], "--spp"),
     # flags argparse rejects
