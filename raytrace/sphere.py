@@ -108,16 +108,53 @@ def _xyz(v):
     return v[..., 0], v[..., 1], v[..., 2]
 
 
+BLOCK = 32
+"""Spheres per block when ``hit_spheres`` looks for the index of the nearest one."""
+
+
+def _first_index(t_all: jax.Array, t: jax.Array) -> jax.Array:
+    """The first index where ``t_all == t`` (a min over integers vectorises; argmin does not)."""
+    n = t_all.shape[-1]
+    return jnp.min(jnp.where(t_all == t, jnp.arange(n, dtype=jnp.int32), n))
+
+
+def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False):
+    """``(t, index)`` of the nearest sphere along one ray (``t = inf`` on a miss).
+
+    With many spheres, finding *which* sphere is nearest costs as much as the test itself if it
+    takes a second pass over all of them. So the spheres are taken in blocks of ``BLOCK``: one
+    pass finds each block's nearest ``t`` (a plain float min, which vectorises), and only the
+    winning block is tested again to find the sphere.
+    """
+    t_all = sphere_t(spheres, ray, left, t_min, textbook=textbook)
+    n = t_all.shape[-1]
+    n_blocks = n // BLOCK
+    if n_blocks < 2:
+        t = jnp.min(t_all)
+        return t, _first_index(t_all, t)
+    block_min = jnp.min(t_all[: n_blocks * BLOCK].reshape(n_blocks, BLOCK), axis=-1)
+    rest = t_all[n_blocks * BLOCK :]
+    t = jnp.minimum(jnp.min(block_min), jnp.min(rest, initial=jnp.inf))
+    block = jnp.minimum(_first_index(block_min, t), n_blocks - 1)
+    start = block * BLOCK
+    again = Spheres(
+        jax.lax.dynamic_slice_in_dim(spheres.center, start, BLOCK),
+        jax.lax.dynamic_slice_in_dim(spheres.radius, start, BLOCK),
+    )
+    t_block = sphere_t(again, ray, left - start, t_min, textbook=textbook)
+    index = start + _first_index(t_block, jnp.min(t_block))
+    if rest.shape[-1]:
+        in_rest = jnp.min(rest) < jnp.min(block_min)
+        index = jnp.where(in_rest, n_blocks * BLOCK + _first_index(rest, t), index)
+    return t, index
+
+
 def hit_spheres(
     spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN, *, textbook: bool = False
 ) -> HitRecord:
     """The closest hit of one ray among all spheres (the book's ``hittable_list::hit``)."""
-    t_all = sphere_t(spheres, ray, left, t_min, textbook=textbook)
-    t = jnp.min(t_all)
+    t, index = nearest(spheres, ray, left, t_min, textbook=textbook)
     hit = t < jnp.inf
-    # The first sphere at the closest t. (A min over integers vectorises; argmin does not.)
-    n = t_all.shape[-1]
-    index = jnp.min(jnp.where(t_all == t, jnp.arange(n, dtype=jnp.int32), n))
     t_safe = jnp.where(hit, t, 0.0)
     p = at(ray, t_safe)
     center = spheres.center[index]
@@ -129,4 +166,13 @@ def hit_spheres(
     return HitRecord(hit, t, p, normal, front_face, jnp.where(hit, index, -1).astype(jnp.int32))
 
 
-__all__ = ["T_MIN", "HitRecord", "Spheres", "hit_spheres", "sphere_t", "textbook_sphere_t"]
+__all__ = [
+    "BLOCK",
+    "T_MIN",
+    "HitRecord",
+    "Spheres",
+    "hit_spheres",
+    "nearest",
+    "sphere_t",
+    "textbook_sphere_t",
+]

@@ -429,3 +429,33 @@ def test_gradient_of_t_is_finite_for_an_exactly_tangent_ray():
     np.testing.assert_allclose(float(rec.t), 5.0, rtol=1e-6)
     g = np.asarray(_t_of_origin(spheres, direction)(origin))
     assert np.all(np.isfinite(g)), g
+
+
+@pytest.mark.parametrize("n", [31, 64, 100, 487])
+def test_nearest_of_many_spheres_matches_brute_force(n):
+    # Enough spheres for hit_spheres to search in blocks, including a partial last block.
+    from raytrace.sphere import BLOCK
+
+    rng = np.random.default_rng(n)
+    centers = rng.uniform(-10, 10, (n, 3)).astype(np.float32)
+    radii = rng.uniform(0.2, 1.5, n).astype(np.float32)
+    spheres = Spheres(jnp.asarray(centers), jnp.asarray(radii))
+    origins = rng.uniform(-12, 12, (400, 3)).astype(np.float32)
+    targets = centers[rng.integers(0, n, 400)] + rng.normal(scale=1.0, size=(400, 3))
+    directions = (targets - origins).astype(np.float32)
+    left = rng.integers(-1, n, 400).astype(np.int32)
+    rec = jax.jit(jax.vmap(lambda o, d, k: hit_spheres(spheres, Ray(o, d), k)))(
+        origins, directions, left
+    )
+    t_all = np.asarray(
+        jax.vmap(lambda o, d, k: sphere_t(spheres, Ray(o, d), k))(origins, directions, left)
+    )
+    expected_t = t_all.min(axis=1)
+    np.testing.assert_array_equal(np.isfinite(np.asarray(rec.t)), np.isfinite(expected_t))
+    hit = np.isfinite(expected_t)
+    np.testing.assert_allclose(np.asarray(rec.t)[hit], expected_t[hit], rtol=1e-5, atol=1e-5)
+    # The index is a sphere at that t (the first one, unless two tie to the last bit).
+    idx = np.asarray(rec.index)[hit]
+    np.testing.assert_allclose(t_all[hit, idx], expected_t[hit], rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(np.asarray(rec.index)[~hit], -1)
+    assert n < 2 * BLOCK or hit.sum() > 200  # the block search was exercised on real hits
