@@ -87,12 +87,16 @@ def _start_paths(camera: Camera, plan: _Plan, k):
     n_pixels, n_cameras = _n_pixels(camera), camera.center.shape[0]
     sample = k * plan.n_shards + plan.shard
     pixel, rest = sample % n_pixels, sample // n_pixels
-    b = rest % n_cameras
-    k_camera, k_path = jax.vmap(sample_keys)(plan.keys()[b], pixel, rest // n_cameras)
-    lane_camera = jax.tree.map(lambda x: x[b], camera)  # each lane's own camera
-    ray = jax.vmap(get_ray)(
-        lane_camera, k_camera, pixel % camera.image_width, pixel // camera.image_width
-    )
+    i, j = pixel % camera.image_width, pixel // camera.image_width
+    if n_cameras == 1:  # one camera for every lane: no gathers
+        one = jax.tree.map(lambda x: x[0], camera)
+        k_camera, k_path = jax.vmap(sample_keys, in_axes=(None, 0, 0))(plan.keys()[0], pixel, rest)
+        ray = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(one, k_camera, i, j)
+    else:
+        b = rest % n_cameras
+        k_camera, k_path = jax.vmap(sample_keys)(plan.keys()[b], pixel, rest // n_cameras)
+        lane_camera = jax.tree.map(lambda x: x[b], camera)  # each lane's own camera
+        ray = jax.vmap(get_ray)(lane_camera, k_camera, i, j)
     return jax.vmap(camera_path, in_axes=(0, None))(ray, plan.max_depth), jax.random.key_data(
         k_path
     )
