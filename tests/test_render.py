@@ -290,3 +290,19 @@ def test_converged_image_matches_the_books_renderer(name, width, spp, depth):
 def test_scene_dict_round_trip_through_json():
     scene = rt.builtin_scene("final_cover")
     assert rt.scene.scene_from_dict(json.loads(json.dumps(scene_to_dict(scene)))) == scene
+
+
+def test_renderer_state_does_not_grow_with_samples_per_pixel():
+    # Memory is the lanes in flight plus one image, whatever the sample count.
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=64)
+    camera, world = rt.prepare(scene)
+    camera = jax.tree.map(lambda x: x[None], camera)
+    start, _, shard = render_module._kernels(1, 256, "threefry2x32")
+    key = jax.random.key_data(jax.random.key(0))[None]
+
+    def state_bytes(spp):
+        shapes = jax.eval_shape(start, camera, world, key, spp, 50, np.arange(1, dtype=np.int32))
+        return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(shapes))
+
+    assert state_bytes(1) == state_bytes(10_000)
+    assert state_bytes(1) < 64 * 36 * 3 * 4 + 256 * 200  # the image plus ~200 bytes per lane
