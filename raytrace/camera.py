@@ -23,7 +23,7 @@ import numpy as np
 from jax.typing import ArrayLike
 
 from .ray import Ray
-from .sampling import pixel_jitter, random_in_unit_disk
+from .sampling import disk_from_uniform
 from .vec import cross, unit
 
 
@@ -150,16 +150,18 @@ def get_ray(camera: Camera, key: jax.Array, i: ArrayLike, j: ArrayLike) -> Ray:
     the defocus disk instead of the centre, and still passes through the same point of the focus
     plane: objects at ``focus_dist`` stay sharp, the rest blur.
     """
-    k_jitter, k_defocus = jax.random.split(key)
     dtype = camera.pixel00_loc.dtype
-    offset = pixel_jitter(k_jitter, dtype=dtype)
+    # One draw from the key: the jitter (uniform in [-0.5, 0.5)², the book's sample_square),
+    # then, with defocus, a point of the lens disk.
+    u = jax.random.uniform(key, (4 if camera.defocus else 2,), dtype)
+    offset = u[:2] - 0.5
     pixel_sample = (
         camera.pixel00_loc
         + (jnp.asarray(i, dtype) + offset[0]) * camera.pixel_delta_u
         + (jnp.asarray(j, dtype) + offset[1]) * camera.pixel_delta_v
     )
     if camera.defocus:
-        p = random_in_unit_disk(k_defocus, dtype=dtype)
+        p = disk_from_uniform(u[2:])
         origin = camera.center + p[0] * camera.defocus_disk_u + p[1] * camera.defocus_disk_v
     else:
         origin = camera.center

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike
 
-from .sampling import random_unit_vector
+from .sampling import unit_vector_from_uniform
 from .sphere import HitRecord
 from .vec import dot, near_zero, unit
 
@@ -118,23 +118,24 @@ def scatter(
     others are not computed at all. Lambertian and metal share one random unit vector (a ray meets
     only one material), and the dielectric its own uniform number.
     """
-    k_direction, k_choice = jax.random.split(key)
     index = jnp.maximum(rec.index, 0)
     kind = materials.kind[index]
     albedo = materials.albedo[index]
     dtype = ray_direction.dtype
     options: list[tuple[int, Scattered]] = []
-    if kinds[LAMBERTIAN] or kinds[METAL]:
-        sample = random_unit_vector(k_direction, dtype=dtype)
+    # One draw from the key: two numbers for a random unit vector, one for the Fresnel choice.
+    needs_vector = kinds[LAMBERTIAN] or kinds[METAL]
+    u = jax.random.uniform(key, (2 * needs_vector + kinds[DIELECTRIC],), dtype)
+    if needs_vector:
+        sample = unit_vector_from_uniform(u[:2])
     if kinds[LAMBERTIAN]:
         options.append((LAMBERTIAN, scatter_lambertian(sample, rec, albedo)))
     if kinds[METAL]:
         fuzz = materials.fuzz[index]
         options.append((METAL, scatter_metal(sample, ray_direction, rec, albedo, fuzz)))
     if kinds[DIELECTRIC]:
-        u = jax.random.uniform(k_choice, (), dtype)
         ri = materials.refraction_index[index]
-        options.append((DIELECTRIC, scatter_dielectric(u, ray_direction, rec, ri)))
+        options.append((DIELECTRIC, scatter_dielectric(u[-1], ray_direction, rec, ri)))
     if not options:
         raise ValueError("scatter needs at least one material kind present")
     _, result = options[-1]

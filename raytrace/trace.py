@@ -87,9 +87,9 @@ def sample_keys(key: jax.Array, pixel, sample) -> tuple[jax.Array, jax.Array]:
     whatever order (or machine) computes it in: the readable per-ray renderer and the wavefront
     draw exactly the same numbers for the same sample.
     """
-    k_sample = jax.random.fold_in(jax.random.fold_in(key, pixel), sample)
-    k_camera, k_path = jax.random.split(k_sample)
-    return k_camera, k_path
+    k_pixel = jax.random.fold_in(key, pixel)
+    # Two folds rather than a split: a fold is one hash, a split two.
+    return jax.random.fold_in(k_pixel, 2 * sample), jax.random.fold_in(k_pixel, 2 * sample + 1)
 
 
 __all__ = ["Path", "bounce", "camera_path", "ray_color", "sample_keys"]
