@@ -151,10 +151,14 @@ def _row(scene, variant, spp, seconds, compile_seconds, rays, rmse):
 
 def _wavefront_rows(name, scene, config, ref, ref_mse, variant="wavefront", spps=None, **kwargs):
     rows = []
-    for spp in spps or config.spp:
+    # A first render compiles and warms up; the timed ones start after it.
+    _, warm = render_with_stats(None, scene, jax.random.key(0), 1, config.max_depth, **kwargs)
+    for n, spp in enumerate(spps or config.spp):
         image, stats = render_with_stats(
             None, scene, jax.random.key(spp), spp, config.max_depth, **kwargs
         )
+        if n == 0:
+            stats = stats._replace(compile_seconds=warm.compile_seconds)
         rows.append(
             _row(
                 name,
@@ -403,15 +407,17 @@ def plot(result: dict, path: Path) -> None:
     for r in result["rows"]:
         if r["rmse"]:
             curves.setdefault((r["scene"], r["variant"]), []).append(
-                (r["render_seconds"], r["rmse"])
+                (r["render_seconds"], r["rmse"], r["spp"])
             )
     for (scene, variant), points in sorted(curves.items()):
-        points.sort()
-        ax.plot(*zip(*points), marker="o", label=f"{scene}: {variant}")
+        points.sort(key=lambda p: p[2])  # by spp
+        ax.plot(
+            [p[0] for p in points], [p[1] for p in points], marker="o", label=f"{scene}: {variant}"
+        )
     for (scene, variant), points in curves.items():
-        if variant == "wavefront":
-            t0, e0 = points[0]
-            ts = np.array([t0, t0 * 100])
+        if variant == "wavefront":  # through the most converged point
+            t0, e0, _ = points[-1]
+            ts = np.array([t0 / 30, t0 * 10])
             ax.plot(ts, e0 * np.sqrt(t0 / ts), "k:", linewidth=1)
     ax.plot([], [], "k:", label="t^-1/2 (constant efficiency)")
     ax.set_xscale("log")

@@ -298,10 +298,10 @@ def render_prepared(
         start = start.lower(camera, world, key, spp, max_depth, shard).compile()
     state = start(camera, world, key, spp, max_depth, shard)
     if not jax.config.jax_disable_jit:
-        advance = advance.lower(camera, world, key, spp, max_depth, 8, shard, state).compile()
+        advance = advance.lower(camera, world, key, spp, max_depth, 32, shard, state).compile()
     compile_seconds = time.perf_counter() - t_compile
     t0 = time.perf_counter()
-    steps = 8
+    steps = 32
     while True:
         t_call = time.perf_counter()
         state = advance(camera, world, key, spp, max_depth, steps, shard, state)
