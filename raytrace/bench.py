@@ -146,6 +146,11 @@ def _row(scene, variant, spp, seconds, compile_seconds, rays, rmse):
     }
 
 
+def _stats_row(name, variant, spp, stats, image, ref, ref_mse):
+    rmse = _rmse(image, ref, ref_mse)
+    return _row(name, variant, spp, stats.seconds, stats.compile_seconds, stats.segments, rmse)
+
+
 # --- the variants ---------------------------------------------------------------------------
 
 
@@ -159,17 +164,7 @@ def _wavefront_rows(name, scene, config, ref, ref_mse, variant="wavefront", spps
         )
         if n == 0:
             stats = stats._replace(compile_seconds=warm.compile_seconds)
-        rows.append(
-            _row(
-                name,
-                variant,
-                spp,
-                stats.seconds,
-                stats.compile_seconds,
-                stats.segments,
-                _rmse(image, ref, ref_mse),
-            )
-        )
+        rows.append(_stats_row(name, variant, spp, stats, image, ref, ref_mse))
         _log(
             f"bench: {name} {variant} {spp} spp: {stats.seconds:.2f} s, "
             f"{stats.rays_per_second / 1e6:.2f} M rays/s"
@@ -191,17 +186,7 @@ def _paired_rows(name, scene, config, ref, ref_mse, variants: dict[str, dict], r
                 if variant not in best or stats.seconds < best[variant][1].seconds:
                     best[variant] = (image, stats)
         for variant, (image, stats) in best.items():
-            rows.append(
-                _row(
-                    name,
-                    variant,
-                    spp,
-                    stats.seconds,
-                    stats.compile_seconds,
-                    stats.segments,
-                    _rmse(image, ref, ref_mse),
-                )
-            )
+            rows.append(_stats_row(name, variant, spp, stats, image, ref, ref_mse))
             _log(f"bench: {name} {variant} {spp} spp: {stats.seconds:.2f} s (best of {repeats})")
     return rows
 
