@@ -26,8 +26,8 @@ from .image import save_linear, save_png
 from .render import Progress, render_with_stats
 from .scene import BUILTIN_SCENES, DEFAULT_SCENE, Scene, SceneError, builtin_scene, load_scene
 
-COMMANDS = ("render", "batch", "bench")
-RESERVED = ("stress", "grade")  # names kept for commands still to come
+COMMANDS = ("render", "batch", "bench", "stress")
+RESERVED = ("grade",)  # names kept for commands still to come
 PRECISIONS = ("float32", "float64")
 
 # Camera flags and the scene keys (``camera.<key>``) they set.
@@ -116,6 +116,7 @@ def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     )
     _add_batch_parser(commands)
     _add_bench_parser(commands)
+    _add_stress_parser(commands)
     return parser, render
 
 
@@ -133,6 +134,20 @@ def _add_bench_parser(commands) -> argparse.ArgumentParser:
     size.add_argument("--smoke", action="store_true", help="tiny images: a check that it runs")
     bench.add_argument("--out", metavar="DIR", default="bench", help="output folder (bench)")
     return bench
+
+
+def _add_stress_parser(commands) -> argparse.ArgumentParser:
+    stress = commands.add_parser(
+        "stress",
+        allow_abbrev=False,
+        help="the float32 stress suite: a table of each case's measured error",
+        description="Render and trace cases whose answers are known exactly (far, tiny and huge "
+        "spheres, the moved scene, the radius-1000 ground, grazing rays, glass, camera extremes, "
+        "float32 against float64, fuzzed scenes, gradients) and print each measured error beside "
+        "its tolerance and the naive mode's. Exit status 0 if every case passes, else 1.",
+    )
+    stress.add_argument("--quick", action="store_true", help="smaller images, no large image")
+    return stress
 
 
 def _add_batch_parser(commands) -> argparse.ArgumentParser:
@@ -534,6 +549,17 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _stress(args: argparse.Namespace) -> int:
+    from . import stress
+
+    def progress(name: str, seconds: float) -> None:
+        print(f"stress: {name} ({seconds:.1f} s)", file=sys.stderr, flush=True)
+
+    results = stress.run_cases(quick=args.quick, progress=progress)
+    print(stress.format_table(results))
+    return 0 if all(r.passed for r in results) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -546,6 +572,8 @@ def main(argv: list[str] | None = None) -> int:
             return _batch(args)
         if args.command == "bench":
             return _bench(args)
+        if args.command == "stress":
+            return _stress(args)
         return _render(args)
     except UsageError as err:
         print(f"raytrace: error: {err}", file=sys.stderr)

@@ -42,11 +42,13 @@ class Materials(NamedTuple):
 
 class Scattered(NamedTuple):
     """``direction: [3]`` of the scattered ray, ``attenuation: [3]``, ``scattered``: False when
-    the ray was absorbed."""
+    the ray was absorbed; ``refracted``: True when it crossed the surface (so the next ray knows
+    which side of it it travels on without asking a rounded dot product)."""
 
     direction: jax.Array
     attenuation: jax.Array
     scattered: jax.Array
+    refracted: jax.Array = False
 
 
 def reflect(v: ArrayLike, n: ArrayLike) -> jax.Array:
@@ -78,7 +80,7 @@ def scatter_lambertian(direction_sample: jax.Array, rec: HitRecord, albedo: jax.
     scatter_direction = rec.normal + direction_sample
     # A sample (almost) opposite the normal would give a zero direction: use the normal instead.
     scatter_direction = jnp.where(near_zero(scatter_direction), rec.normal, scatter_direction)
-    return Scattered(scatter_direction, albedo, jnp.bool_(True))
+    return Scattered(scatter_direction, albedo, jnp.bool_(True), jnp.bool_(False))
 
 
 def scatter_metal(
@@ -86,7 +88,7 @@ def scatter_metal(
 ) -> Scattered:
     """``direction_sample`` is a random unit vector; ``fuzz`` is at most 1."""
     reflected = unit(reflect(ray_direction, rec.normal)) + fuzz * direction_sample
-    return Scattered(reflected, albedo, dot(reflected, rec.normal) > 0)
+    return Scattered(reflected, albedo, dot(reflected, rec.normal) > 0, jnp.bool_(False))
 
 
 def scatter_dielectric(
@@ -102,7 +104,7 @@ def scatter_dielectric(
     direction = jnp.where(
         reflects, reflect(unit_direction, rec.normal), refract(unit_direction, rec.normal, ri)
     )
-    return Scattered(direction, jnp.ones_like(unit_direction), jnp.bool_(True))
+    return Scattered(direction, jnp.ones_like(unit_direction), jnp.bool_(True), ~reflects)
 
 
 def scatter(

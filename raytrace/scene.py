@@ -369,9 +369,17 @@ def scene_to_dict(scene: Scene) -> dict:
     if isinstance(scene.sky, ConstantSky):
         sky = {"type": "constant", "color": _as_list(scene.sky.color)}
     else:
-        sky = {"type": "gradient", "bottom": _as_list(scene.sky.bottom), "top": _as_list(scene.sky.top)}
+        sky = {
+            "type": "gradient",
+            "bottom": _as_list(scene.sky.bottom),
+            "top": _as_list(scene.sky.top),
+        }
     spheres = [
-        {"center": _as_list(s.center), "radius": s.radius, "material": _material_to_dict(s.material)}
+        {
+            "center": _as_list(s.center),
+            "radius": s.radius,
+            "material": _material_to_dict(s.material),
+        }
         for s in scene.spheres
     ]
     return {"format": FORMAT, "camera": camera, "sky": sky, "spheres": spheres}

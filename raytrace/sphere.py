@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from .ray import Ray, at
-from .vec import dot
+from .vec import dot, unit
 
 T_MIN = 0.001
 """The book's lower bound on ``t``: hits closer than this are ignored."""
@@ -56,38 +56,52 @@ class HitRecord(NamedTuple):
 
 
 def sphere_t(
-    spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN, *, textbook: bool = False
+    spheres: Spheres,
+    ray: Ray,
+    left: jax.Array,
+    t_min: float = T_MIN,
+    *,
+    textbook: bool = False,
+    inside: jax.Array | None = None,
 ) -> jax.Array:
     """For one ray, the nearest ``t > t_min`` on each sphere, ``[n]`` (``inf`` where none).
 
-    ``left`` is the index of the sphere the ray starts on (-1 for a camera ray). Written on
+    ``left`` is the index of the sphere the ray starts on (-1 for a camera ray); ``inside``,
+    whether the ray travels into it, as the scatter that made the ray knows (by default it is
+    read off the direction, ``h > 0``, which rounding can get wrong for grazing rays). Written on
     coordinate arrays (``center[:, 0]``, ...) so that, vmapped over a wavefront of rays, XLA fuses
     the whole test into one loop over ``[rays, spheres]``. ``textbook=True`` is the book's own
     test, without either fix (to show, in float32, what they fix).
     """
     if textbook:
         return textbook_sphere_t(spheres, ray, t_min)
+    near, far, hits_line, h = roots(spheres.center, spheres.radius, ray)
+    t = jnp.where(near > t_min, near, far)
+    # The sphere this ray leaves: only an inward ray meets it, at the far root.
+    inward = h > 0 if inside is None else inside
+    is_left = jnp.arange(spheres.radius.shape[-1]) == left
+    t = jnp.where(is_left, jnp.where(inward, far, jnp.inf), t)
+    return jnp.where(hits_line & (t > t_min), t, jnp.inf)
+
+
+def roots(center: jax.Array, radius: jax.Array, ray: Ray):
+    """``(near, far, hits_line, h)`` for one ray against spheres ``center: [..., 3]``,
+    ``radius: [...]``: the two roots of the quadratic (equal to the closest approach when the
+    line misses, ``hits_line`` False), and ``h = d·(c - o)``, positive when the centre is ahead."""
     (ox, oy, oz), (dx, dy, dz) = _xyz(ray.origin), _xyz(ray.direction)
-    ocx, ocy, ocz = _xyz(spheres.center)
+    ocx, ocy, ocz = _xyz(center)
     ocx, ocy, ocz = ocx - ox, ocy - oy, ocz - oz
     inv_a = 1.0 / (dx * dx + dy * dy + dz * dz)
     h = dx * ocx + dy * ocy + dz * ocz
     s = h * inv_a  # t of the closest approach to the centre
     # The closest approach itself, as a vector: its length is accurate even for far spheres.
     lx, ly, lz = ocx - s * dx, ocy - s * dy, ocz - s * dz
-    r2 = spheres.radius * spheres.radius
-    disc = r2 - (lx * lx + ly * ly + lz * lz)  # (h^2 - a c) / a, without the cancellation
-    hits_line = disc >= 0
+    disc = radius * radius - (lx * lx + ly * ly + lz * lz)  # (h^2 - a c) / a, no cancellation
     # The double-where pattern: sqrt never sees a negative or zero argument, so neither the
     # value nor its gradient is ever NaN (sqrt's slope is infinite at 0, as for a tangent ray).
     positive = disc > 0
     half_chord = jnp.where(positive, jnp.sqrt(jnp.where(positive, disc, 1.0) * inv_a), 0.0)
-    near, far = s - half_chord, s + half_chord
-    t = jnp.where(near > t_min, near, far)
-    # The sphere this ray leaves: only an inward ray (h > 0) meets it, at the far root.
-    is_left = jnp.arange(r2.shape[-1]) == left
-    t = jnp.where(is_left, jnp.where(h > 0, far, jnp.inf), t)
-    return jnp.where(hits_line & (t > t_min), t, jnp.inf)
+    return s - half_chord, s + half_chord, disc >= 0, h
 
 
 def textbook_sphere_t(spheres: Spheres, ray: Ray, t_min: float = T_MIN) -> jax.Array:
@@ -118,7 +132,7 @@ def _first_index(t_all: jax.Array, t: jax.Array) -> jax.Array:
     return jnp.min(jnp.where(t_all == t, jnp.arange(n, dtype=jnp.int32), n))
 
 
-def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False):
+def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False, inside=None):
     """``(t, index)`` of the nearest sphere along one ray (``t = inf`` on a miss).
 
     With many spheres, finding *which* sphere is nearest costs as much as the test itself if it
@@ -126,7 +140,7 @@ def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False):
     pass finds each block's nearest ``t`` (a plain float min, which vectorises), and only the
     winning block is tested again to find the sphere.
     """
-    t_all = sphere_t(spheres, ray, left, t_min, textbook=textbook)
+    t_all = sphere_t(spheres, ray, left, t_min, textbook=textbook, inside=inside)
     n = t_all.shape[-1]
     n_blocks = n // BLOCK
     if n_blocks < 2:
@@ -141,7 +155,7 @@ def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False):
         jax.lax.dynamic_slice_in_dim(spheres.center, start, BLOCK),
         jax.lax.dynamic_slice_in_dim(spheres.radius, start, BLOCK),
     )
-    t_block = sphere_t(again, ray, left - start, t_min, textbook=textbook)
+    t_block = sphere_t(again, ray, left - start, t_min, textbook=textbook, inside=inside)
     index = start + _first_index(t_block, jnp.min(t_block))
     if rest.shape[-1]:
         in_rest = jnp.min(rest) < jnp.min(block_min)
@@ -150,18 +164,35 @@ def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False):
 
 
 def hit_spheres(
-    spheres: Spheres, ray: Ray, left: jax.Array, t_min: float = T_MIN, *, textbook: bool = False
+    spheres: Spheres,
+    ray: Ray,
+    left: jax.Array,
+    t_min: float = T_MIN,
+    *,
+    textbook: bool = False,
+    inside: jax.Array | None = None,
 ) -> HitRecord:
-    """The closest hit of one ray among all spheres (the book's ``hittable_list::hit``)."""
-    t, index = nearest(spheres, ray, left, t_min, textbook=textbook)
+    """The closest hit of one ray among all spheres (the book's ``hittable_list::hit``);
+    ``left`` and ``inside`` as for ``sphere_t``."""
+    t, index = nearest(spheres, ray, left, t_min, textbook=textbook, inside=inside)
     hit = t < jnp.inf
     t_safe = jnp.where(hit, t, 0.0)
     p = at(ray, t_safe)
     center = spheres.center[index]
     radius = spheres.radius[index]
-    # p - center as (o - center) + t d keeps its digits when both are far from the origin.
-    outward_normal = ((ray.origin - center) + t_safe * ray.direction) / radius
-    front_face = dot(ray.direction, outward_normal) < 0
+    if textbook:  # the book: the normal from the radius, the side from a dot product
+        outward_normal = (p - center) / radius
+        front_face = dot(ray.direction, outward_normal) < 0
+    else:
+        # The unit normal of the very point the next ray starts from: a Lambertian bounce
+        # normal + unit vector then never points into the sphere it leaves, however far away.
+        # (A miss has no point: keep its made-up normal finite.)
+        outward_normal = unit(jnp.where(hit, p - center, jnp.ones_like(p)))
+        # The side from the root taken, not from the sign of a dot product that rounds to 0
+        # for tangent hits: the near root is the outside; the far root, or the sphere the ray
+        # leaves (only ever met from inside), is the inside.
+        near, _, _, _ = roots(center, radius, ray)
+        front_face = (index != left) & (near > t_min)
     normal = jnp.where(front_face, outward_normal, -outward_normal)
     return HitRecord(hit, t, p, normal, front_face, jnp.where(hit, index, -1).astype(jnp.int32))
 

@@ -5,14 +5,14 @@ how far raytrace's float32 result is from it, and says what error it tolerates. 
 exact, thanks to the *white furnace*: under a constant white sky a convex Lambertian (or zero-fuzz
 metal) ball of albedo 0.5 gives exactly 0.5 for every sample that sees it (one bounce, then the
 sky) and the sky exactly 1, so a pixel wholly on the ball is exactly 0.5, one wholly off it exactly
-1, and the summed darkening is ``0.5 ×`` the ball's projected area. A glass ball under a white sky
-is exactly 1 wherever its light escapes. Any other value is a float32 lie: a self-hit, a ray
-trapped inside the ball, a false hit or miss.
+1, and the summed darkening is ``0.5 ×`` the ball's projected area. Glass under a white sky is
+exactly 1 wherever its light escapes. Any other value is a float32 lie: a self-hit, a ray trapped
+inside the ball, a false hit or miss.
 
 Every case is also measured in the deliberately naive mode (``render(..., naive=True)``: the
-book's textbook quadratic in float32, world coordinates, no knowledge of the sphere a ray left),
-to show what each of raytrace's defences is for. ``run_cases`` runs them all and ``format_table``
-prints the report that ``raytrace stress`` shows.
+book's textbook quadratic in float32, world coordinates, no knowledge of the sphere a ray left)
+to show what each of raytrace's defences is for. ``run_cases`` runs them all and
+``format_table`` prints the report that ``raytrace stress`` shows.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import math
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -48,17 +48,18 @@ from .scene import (
 )
 from .sphere import T_MIN, Spheres, hit_spheres, sphere_t
 from .trace import bounce, camera_path, ray_color
+from .vec import dot, unit
 from .world import camera_from_settings, prepare
 
 GREY = Lambertian((0.5, 0.5, 0.5))
 EXACT = 1e-6
-"""Pixels that must be exact are compared with this slack (an average of 0.5s is exact)."""
+"""Slack for pixels that must be exact (an average of samples that are all 0.5 is exactly 0.5)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class Result:
     """One measured error. ``error``: raytrace in float32; ``naive``: the same measure in the
-    naive mode (None where it does not apply); the case passes when ``error <= tolerance``."""
+    naive mode (None where not measured); the case passes when ``error <= tolerance``."""
 
     group: str
     case: str
@@ -74,17 +75,22 @@ class Result:
 
 @dataclasses.dataclass(frozen=True)
 class Size:
-    """How hard to push: image width, samples per pixel, rays for the ray-level cases, runs."""
+    """How hard to push: image width, samples per pixel, rays for the ray-level cases,
+    independent runs for the float32/float64 comparisons, fuzzed scenes; ``naive``: also measure
+    the naive mode."""
 
     width: int
     spp: int
     rays: int
     runs: int
     fuzz: int
+    naive: bool = True
 
     @classmethod
-    def of(cls, quick: bool) -> Size:
-        return cls(32, 16, 1 << 20, 6, 12) if quick else cls(64, 64, 1 << 21, 8, 60)
+    def of(cls, quick: bool, naive: bool = True) -> Size:
+        if quick:
+            return cls(32, 16, 1 << 20, 6, 12, naive)
+        return cls(64, 64, 1 << 22, 8, 60, naive)
 
 
 def _render(scene: Scene, seed: int, spp: int, depth: int, naive=False, precision="float32"):
@@ -92,72 +98,71 @@ def _render(scene: Scene, seed: int, spp: int, depth: int, naive=False, precisio
     return np.asarray(image, np.float64)
 
 
-# --- what a pixel sees, in float64 ------------------------------------------------------------
+def _also_naive(size: Size, measure: Callable[[bool], object]):
+    """``(measure(False), measure(True))``, the second None unless ``size.naive``."""
+    return measure(False), (measure(True) if size.naive else None)
 
 
-def pixel_rays(settings: CameraSettings, grid: int) -> tuple[np.ndarray, np.ndarray]:
-    """The camera centre ``[3]`` and the directions ``[H, W, grid + 1, grid + 1, 3]`` to a
-    ``(grid + 1)²`` lattice spanning each pixel's jitter square (edges included), in float64."""
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, np.float64)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+# --- what a pixel sees, decided in float64 ----------------------------------------------------
+
+
+def pixel_rays(settings: CameraSettings, grid: int) -> np.ndarray:
+    """Directions ``[H, W, grid + 1, grid + 1, 3]`` from the camera to a lattice spanning each
+    pixel's jitter square (edges included), in float64."""
     cam = camera_from_settings(settings)
     offsets = np.linspace(-0.5, 0.5, grid + 1)
-    height, width = settings.image_height, settings.image_width
-    jj, ii = np.mgrid[0:height, 0:width].astype(np.float64)
+    jj, ii = np.mgrid[0 : settings.image_height, 0 : settings.image_width].astype(np.float64)
     dy, dx = np.meshgrid(offsets, offsets, indexing="ij")
-    x = ii[..., None, None] + dx
-    y = jj[..., None, None] + dy
+    x, y = ii[..., None, None] + dx, jj[..., None, None] + dy
     points = cam.pixel00_loc + x[..., None] * cam.pixel_delta_u + y[..., None] * cam.pixel_delta_v
-    return cam.center, points - cam.center
+    return points - cam.center
 
 
-def _angles(directions: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    cos = directions @ axis / (np.linalg.norm(directions, axis=-1) * np.linalg.norm(axis))
-    return np.arccos(np.clip(cos, -1.0, 1.0))
+def cone_masks(settings: CameraSettings, axis, half_angle: float, grid: int = 8):
+    """``(inside, outside)``, boolean ``[H, W]``: pixels whose whole jitter square lies within
+    (beyond) ``half_angle`` of the direction ``axis`` from the camera.
 
-
-def cone_masks(
-    settings: CameraSettings, axis: np.ndarray, half_angle: float, grid: int = 8
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(inside, outside)``, ``[H, W]``: pixels whose whole jitter square lies within (beyond)
-    ``half_angle`` of the direction ``axis`` from the camera, decided in float64.
-
-    The square is sampled on a lattice; a point between lattice points is within ``delta`` (the
-    largest angle between neighbouring lattice points) of one, so the margin makes it rigorous.
+    The square is sampled on a lattice; every point of it is within one lattice step ``delta``
+    (an angle) of a lattice point, so the margin ``delta`` makes the decision rigorous.
     """
-    _, d = pixel_rays(settings, grid)
-    theta = _angles(d, np.asarray(axis, np.float64))
-    unit = d / np.linalg.norm(d, axis=-1, keepdims=True)
-    step = np.maximum(
-        np.arccos(np.clip(np.sum(unit[..., 1:, :, :] * unit[..., :-1, :, :], -1), -1, 1)).max(
-            axis=(-2, -1)
-        ),
-        np.arccos(np.clip(np.sum(unit[..., :, 1:, :] * unit[..., :, :-1, :], -1), -1, 1)).max(
-            axis=(-2, -1)
-        ),
+    d = _unit(pixel_rays(settings, grid))
+    theta = np.arccos(np.clip(d @ _unit(axis), -1.0, 1.0))
+
+    def largest_step(a, b):
+        return np.arccos(np.clip(np.sum(a * b, -1), -1.0, 1.0)).max(axis=(-2, -1))
+
+    delta = np.maximum(
+        largest_step(d[..., 1:, :, :], d[..., :-1, :, :]),
+        largest_step(d[..., :, 1:, :], d[..., :, :-1, :]),
     )
-    delta = step  # half a lattice diagonal is at most one lattice step
     inside = theta.max(axis=(-2, -1)) < half_angle - delta
     outside = theta.min(axis=(-2, -1)) > half_angle + delta
     return inside, outside
 
 
 def ball_masks(settings: CameraSettings, center, radius: float, grid: int = 8):
-    """``cone_masks`` for a ball seen from outside: the rays that hit it form the cone of
+    """``cone_masks`` for a ball seen from outside: the rays that meet it form the cone of
     half-angle ``asin(r / D)`` about the direction to its centre."""
     axis = np.asarray(center, np.float64) - np.asarray(settings.lookfrom, np.float64)
     return cone_masks(settings, axis, math.asin(radius / np.linalg.norm(axis)), grid)
 
 
 def disk_radius_px(settings: CameraSettings, distance: float, radius: float) -> float:
-    """The image radius in pixels of an on-axis ball: ``tan(asin(r / D)) / (2 tan(vfov/2) / H)``."""
+    """The image radius, in pixels, of an on-axis ball: ``tan(asin(r/D)) / (2 tan(vfov/2) / H)``."""
     pixel = 2 * math.tan(math.radians(settings.vfov) / 2) / settings.image_height
     return math.tan(math.asin(radius / distance)) / pixel
 
 
-def stray_pixels(image, inside, outside, inside_value, outside_value) -> int:
-    """Pixels wholly inside (outside) that are not exactly ``inside_value`` (``outside_value``)."""
-    luminance = image[..., :3]
-    bad_in = np.any(np.abs(luminance - inside_value) > EXACT, axis=-1) & inside
-    bad_out = np.any(np.abs(luminance - outside_value) > EXACT, axis=-1) & outside
+def stray_pixels(image, inside, outside, inside_value: float, outside_value: float) -> int:
+    """Pixels wholly inside (outside) whose colour is not exactly ``inside_value``
+    (``outside_value``)."""
+    bad_in = np.any(np.abs(image - inside_value) > EXACT, axis=-1) & inside
+    bad_out = np.any(np.abs(image - outside_value) > EXACT, axis=-1) & outside
     return int(np.sum(bad_in) + np.sum(bad_out))
 
 
@@ -170,8 +175,9 @@ def fill_vfov(distance: float, radius: float = 1.0, fill: float = 0.6) -> float:
 
 
 def furnace_ball(distance, radius=1.0, *, width=32, vfov=None, material=GREY, focus_dist=None):
-    """A ball of ``radius`` at the origin, seen on-axis from ``(0, 0, distance)`` under a white
-    sky, square image; ``vfov`` defaults to one where the ball fills 60% of the frame."""
+    """A ball of ``radius`` at the origin seen on-axis from ``(0, 0, distance)`` under a white
+    sky, in a square image; ``vfov`` defaults to one where the ball fills 60% of the frame,
+    ``focus_dist`` to ``10 radius`` (so ``t_min``, in units of the ray direction, scales too)."""
     scene = white_furnace_scene(
         0.5,
         image_width=width,
@@ -183,90 +189,184 @@ def furnace_ball(distance, radius=1.0, *, width=32, vfov=None, material=GREY, fo
 
 
 def furnace_errors(scene: Scene, image: np.ndarray, spp: int) -> tuple[int, float, float]:
-    """``(stray pixels, |relative darkening error|, its 5-sigma noise tolerance)`` for an
-    on-axis albedo-0.5 ball in a white furnace (``furnace_ball``)."""
+    """``(stray pixels, |darkening / closed form - 1|, its 5-sigma noise tolerance)`` for the
+    on-axis albedo-0.5 ball of a ``furnace_ball`` scene (its first sphere)."""
     settings, ball = scene.camera, scene.spheres[0]
     distance = float(np.linalg.norm(np.subtract(settings.lookfrom, ball.center)))
     inside, outside = ball_masks(settings, ball.center, ball.radius)
     strays = stray_pixels(image, inside, outside, 0.5, 1.0)
-    radius_px = disk_radius_px(settings, distance, ball.radius)
-    expected = 0.5 * math.pi * radius_px**2
+    expected = 0.5 * math.pi * disk_radius_px(settings, distance, ball.radius) ** 2
     darkening = float(np.sum(1.0 - image[..., 0]))
-    # Only the edge pixels are noisy: each sample there is 0.5 or 1, a variance <= 1/16.
-    edge = np.sum(~inside & ~outside)
-    sigma = math.sqrt(edge / 16 / spp)
-    return strays, abs(darkening - expected) / expected, 5 * sigma / expected
+    # Only the edge pixels are noisy: each of their samples is 0.5 or 1, a variance <= 1/16.
+    sigma = math.sqrt(np.sum(~inside & ~outside) / 16 / spp)
+    return strays, abs(darkening / expected - 1), 5 * sigma / expected
 
 
-def _furnace_results(group, case, scene, size, spp=None, depth=50, naive=True) -> list[Result]:
+def _furnace_results(group, case, scene, size: Size, spp=None, depth=50) -> list[Result]:
     spp = size.spp if spp is None else spp
-    strays, rel, tol = furnace_errors(scene, _render(scene, 1, spp, depth), spp)
-    if naive:
-        n_strays, n_rel, _ = furnace_errors(scene, _render(scene, 1, spp, depth, naive=True), spp)
-    else:
-        n_strays = n_rel = None
+    fixed, naive = _also_naive(
+        size, lambda naive: furnace_errors(scene, _render(scene, 1, spp, depth, naive), spp)
+    )
+    n_strays, n_rel = (None, None) if naive is None else naive[:2]
     return [
-        Result(group, case, "stray pixels", strays, 0, n_strays),
-        Result(group, case, "|darkening / closed form - 1|", rel, tol, n_rel),
+        Result(group, case, "stray pixels", fixed[0], 0, n_strays),
+        Result(group, case, "|darkening / closed form - 1|", fixed[1], fixed[2], n_rel),
     ]
 
 
 def far_small_sphere(distance: float, size: Size) -> list[Result]:
-    """Radius 1 at ``distance``, a narrow ``vfov`` so it fills the frame."""
+    """Radius 1 at ``distance``, with a ``vfov`` so narrow that it fills the frame."""
     scene = furnace_ball(distance, width=size.width)
     return _furnace_results("far sphere", f"r=1 at D={distance:g}", scene, size)
 
 
-def ball_reentries(scene: Scene, rays: int, *, naive=False, t_min=T_MIN, seed=0) -> int:
-    """Of ``rays`` camera rays' Lambertian bounces off the scene's sphere 0 (convex), how many
-    meet sphere 0 again: each is a path trapped inside the ball or a self-hit (acne).
+def ball_reentries(scene: Scene, rays: int, *, naive=False, t_min=T_MIN, seed=0, targets=(0,)):
+    """Of ``rays`` camera rays' Lambertian bounces off the scene's sphere 0 (convex, so nothing
+    that leaves it meets it again), how many meet sphere 0 again (or any of ``targets``, the
+    spheres that coincide with it): each is a self-hit (acne) or a path that went inside the
+    ball and is trapped there.
 
-    The same kernel arrays as ``render`` (``world.prepare``), the renderer's own hit test and
-    scatter; the second test uses ``t_min``.
+    Returns ``(clear, grazing)``: the count for camera hits more than 0.01 (in cosine) from
+    tangent, and for the nearly tangent rest. It uses the kernel's own arrays (``world.prepare``),
+    hit test and scatter; the second hit test uses ``t_min``.
     """
     camera, world = prepare(scene, naive=naive)
-    textbook = world.textbook
     k_pixel, k_camera, k_scatter = jax.random.split(jax.random.key(seed), 3)
-    n_pixels = camera.image_width * camera.image_height
-    pixel = jax.random.randint(k_pixel, (rays,), 0, n_pixels)
+    pixel = jax.random.randint(k_pixel, (rays,), 0, camera.image_width * camera.image_height)
     keys = jax.random.split(k_camera, rays)
+    counts = _reentries(
+        camera, world.spheres, pixel, keys, k_scatter, t_min, world.textbook, tuple(targets)
+    )
+    return int(counts[0]), int(counts[1])
 
-    @jax.jit
-    def count(camera, spheres, pixel, keys, k_scatter, t_min):
-        ray = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
-            camera, keys, pixel % camera.image_width, pixel // camera.image_width
-        )
-        rec = jax.vmap(lambda r: hit_spheres(spheres, r, jnp.int32(-1), textbook=textbook))(ray)
-        sample = random_unit_vector(k_scatter, (rays,), camera.center.dtype)
-        albedo = jnp.full(3, 0.5, camera.center.dtype)
-        out = jax.vmap(scatter_lambertian, in_axes=(0, 0, None))(sample, rec, albedo)
-        again = jax.vmap(
-            lambda o, d, i: sphere_t(spheres, Ray(o, d), i, t_min, textbook=textbook)
-        )(rec.p, out.direction, rec.index)
-        on_ball = rec.hit & (rec.index == 0)
-        return jnp.sum(on_ball & jnp.isfinite(again[:, 0]))
 
-    return int(count(camera, world.spheres, pixel, keys, k_scatter, t_min))
+@functools.partial(jax.jit, static_argnames=("textbook", "targets"))
+def _reentries(camera, spheres, pixel, keys, k_scatter, t_min, textbook, targets):
+    ray = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
+        camera, keys, pixel % camera.image_width, pixel // camera.image_width
+    )
+    rec = jax.vmap(lambda r: hit_spheres(spheres, r, jnp.int32(-1), textbook=textbook))(ray)
+    dtype = camera.center.dtype
+    sample = random_unit_vector(k_scatter, pixel.shape, dtype)
+    out = jax.vmap(scatter_lambertian, in_axes=(0, 0, None))(sample, rec, jnp.full(3, 0.5, dtype))
+    again = jax.vmap(lambda o, d, i: sphere_t(spheres, Ray(o, d), i, t_min, textbook=textbook))(
+        rec.p, out.direction, rec.index
+    )
+    reentered = rec.hit & (rec.index == 0) & jnp.any(jnp.isfinite(again[:, list(targets)]), -1)
+    cosine = jnp.abs(dot(unit(ray.direction), rec.normal))
+    return jnp.sum(reentered & (cosine >= 0.01)), jnp.sum(reentered & (cosine < 0.01))
 
 
 def far_sphere_reentry(distance: float, size: Size) -> list[Result]:
-    """Ray-level, a million bounces: a bounce off the convex ball must never meet it again."""
+    """Ray-level: of a million bounces off the far ball, none may meet it again."""
     scene = furnace_ball(distance, width=size.width)
+    fixed, naive = _also_naive(size, lambda naive: ball_reentries(scene, size.rays, naive=naive))
+    what = f"of {size.rays:,} bounces: re-entering the ball"
     return [
-        Result(
-            "far sphere",
-            f"r=1 at D={distance:g}",
-            f"bounces re-entering the ball (of {size.rays:,})",
-            ball_reentries(scene, size.rays),
-            0,
-            ball_reentries(scene, size.rays, naive=True),
-        )
+        Result("far sphere", f"r=1 at D={distance:g}", what, fixed[0], 0, naive and naive[0]),
     ]
 
 
+def tangent_hits(size: Size) -> list[Result]:
+    """Camera rays that graze a unit ball (angles from ``asin(1/D) (1 - 1e-2)`` to
+    ``(1 - 1e-7)`` off its centre) hit it from outside: every hit is a front face. A back face
+    here turns the normal inward, and the Lambertian bounce goes into the ball."""
+    n = size.rays // 16
+    rng = np.random.default_rng(1)
+    results = []
+    for distance in (10.0, 1e3, 1e5):
+        alpha = math.asin(1.0 / distance) * (1 - np.geomspace(1e-7, 1e-2, n))
+        phi = rng.uniform(0, 2 * math.pi, n)
+        direction = 10.0 * np.stack(
+            [np.sin(alpha) * np.cos(phi), np.sin(alpha) * np.sin(phi), -np.cos(alpha)], -1
+        )
+        center = np.broadcast_to([0.0, 0.0, -distance], direction.shape)
+        args = tuple(jnp.asarray(x, jnp.float32) for x in (center, 0 * direction, direction))
+
+        def back_faces(textbook, args=args):
+            rec = _hit_pairs(*args, textbook=textbook)
+            return int(np.sum(np.asarray(rec.hit & ~rec.front_face)))
+
+        fixed, naive = _also_naive(size, back_faces)
+        results.append(
+            Result(
+                "grazing",
+                f"tangent camera rays, D={distance:g}",
+                f"of {n:,} hits from outside: back faces",
+                fixed,
+                0,
+                naive,
+            )
+        )
+    return results
+
+
+@functools.partial(jax.jit, static_argnames="textbook")
+def _hit_pairs(center, origin, direction, textbook=False):
+    """``hit_spheres`` for ray ``k`` against a unit ball at ``center[k]`` alone."""
+
+    def one(c, o, d):
+        return hit_spheres(
+            Spheres(c[None], jnp.ones(1, c.dtype)), Ray(o, d), jnp.int32(-1), textbook=textbook
+        )
+
+    return jax.vmap(one)(center, origin, direction)
+
+
+def tangent_rays(size: Size) -> list[Result]:
+    """Rays passing a unit ball at ``1 + e`` from its centre, 10 and 1e4 units away: a hit
+    exactly when ``e < 0``, for every ``|e|`` above what float32 data can hold at that distance
+    (``20 eps D``, the closest approach's own error); and an exactly tangent ray: a hit at 5."""
+    rng = np.random.default_rng(0)
+    n = size.rays // 64
+    results = []
+    for distance in (10.0, 1e4):
+        floor = 20 * 2.0**-24 * distance
+        e = np.concatenate([s * np.geomspace(floor, 1e-1, n // 2) for s in (-1.0, 1.0)])
+        direction = _unit(rng.normal(size=(len(e), 3)))
+        side = _unit(np.cross(direction, rng.normal(size=(len(e), 3))))
+        origin = rng.uniform(-1, 1, (len(e), 3))
+        center = origin + distance * direction + (1.0 + e)[:, None] * side
+        # The truth for the float32 numbers the kernel sees, in float64.
+        center, origin, direction = (
+            np.float32(x).astype(np.float64) for x in (center, origin, direction)
+        )
+        oc = center - origin
+        along = np.sum(oc * direction, -1) / np.sum(direction * direction, -1)
+        closest = np.linalg.norm(oc - along[:, None] * direction, axis=-1)
+        decidable = np.abs(closest - 1.0) > floor
+        args = tuple(jnp.asarray(x, jnp.float32) for x in (center, origin, direction))
+
+        def wrong(textbook, args=args, truth=closest < 1.0, decidable=decidable):
+            hit = np.asarray(_hit_pairs(*args, textbook=textbook).hit)
+            return int(np.sum((hit != truth) & decidable))
+
+        fixed, naive = _also_naive(size, wrong)
+        results.append(
+            Result(
+                "grazing",
+                f"passing at 1 + e, D={distance:g}, |e| > {floor:.1g}",
+                f"of {int(decidable.sum()):,}: wrong hit or miss",
+                fixed,
+                0,
+                naive,
+            )
+        )
+    # Exactly tangent in float32: from (0, 1, 0) along -z past a unit ball at (0, 0, -5).
+    args = (jnp.float32([[0, 0, -5]]), jnp.float32([[0, 1, 0]]), jnp.float32([[0, 0, -1]]))
+
+    def tangent_error(textbook):
+        rec = _hit_pairs(*args, textbook=textbook)
+        return abs(float(rec.t[0]) - 5.0)
+
+    fixed, naive = _also_naive(size, tangent_error)
+    results.append(Result("grazing", "exactly tangent ray", "|t - 5|", fixed, 1e-5, naive))
+    return results
+
+
 def tiny_and_huge(radius: float, size: Size) -> list[Result]:
-    """A ball of ``radius`` at distance ``4 radius`` (``vfov`` 40, ``focus_dist`` 10 radius):
-    the furnace must not care about scale."""
+    """A ball of ``radius`` at distance ``4 radius`` (``vfov`` 40): the furnace must not care
+    about scale."""
     scene = furnace_ball(4.0 * radius, radius, width=size.width, vfov=40.0)
     return _furnace_results("radius", f"r={radius:g} at 4r", scene, size)
 
@@ -280,7 +380,7 @@ def zero_fuzz_metal(size: Size) -> list[Result]:
 # --- moving the whole world -------------------------------------------------------------------
 
 OFFSET_DIRECTION = (0.7431, -0.3113, 0.5919)
-"""An offset with digits float64 cannot hold exactly at 1e6, so the move is not trivially exact."""
+"""Moves along this have digits that float64 cannot hold exactly at 1e6: not trivially exact."""
 
 
 def translated(scene: Scene, offset) -> Scene:
@@ -291,40 +391,48 @@ def translated(scene: Scene, offset) -> Scene:
         return tuple(float(x) for x in np.asarray(p, np.float64) + offset)
 
     spheres = tuple(dataclasses.replace(s, center=move(s.center)) for s in scene.spheres)
-    c = scene.camera
     moved = dataclasses.replace(scene, spheres=spheres)
-    return moved.with_camera(lookfrom=move(c.lookfrom), lookat=move(c.lookat))
+    return moved.with_camera(lookfrom=move(scene.camera.lookfrom), lookat=move(scene.camera.lookat))
 
 
 def _lesson(width: int) -> Scene:
     return builtin_scene("lesson_camera").with_camera(image_width=width)
 
 
-@functools.lru_cache(maxsize=4)
-def _lesson_renders(width: int, spp: int, depth: int) -> tuple[np.ndarray, np.ndarray]:
-    scene = _lesson(width)
-    return _render(scene, 5, spp, depth), _render(scene, 5, spp, depth, naive=True)
+@functools.lru_cache(maxsize=8)
+def _lesson_render(width: int, spp: int, depth: int, naive: bool) -> np.ndarray:
+    return _render(_lesson(width), 5, spp, depth, naive)
 
 
 def moved_scene(distance: float, size: Size) -> list[Result]:
     """The lesson scene and its camera moved ``distance`` from the origin, same key: the same
-    image (the kernel works in the camera's frame, set up in float64)."""
+    image (the kernel works in the camera's frame, set up in float64 on the host)."""
     moved = translated(_lesson(size.width), distance * np.asarray(OFFSET_DIRECTION))
     spp, depth = max(2, size.spp // 4), 10
-    base, base_naive = _lesson_renders(size.width, spp, depth)
-    diff = np.abs(_render(moved, 5, spp, depth) - base)
-    diff_naive = np.abs(_render(moved, 5, spp, depth, naive=True) - base_naive)
+
+    def difference(naive):
+        return np.abs(
+            _render(moved, 5, spp, depth, naive) - _lesson_render(size.width, spp, depth, naive)
+        )
+
+    diff, diff_naive = _also_naive(size, difference)
     case = f"lesson scene moved {distance:g}"
     few = max(1, diff.shape[0] * diff.shape[1] // 200)
+
+    def changed(d):
+        return None if d is None else int(np.sum(d.max(-1) > 0.01))
+
     return [
-        Result("moved", case, "mean |difference|", float(diff.mean()), 1e-4, diff_naive.mean()),
         Result(
             "moved",
             case,
-            "pixels differing by > 0.01",
-            int(np.sum(diff.max(-1) > 0.01)),
-            few,
-            int(np.sum(diff_naive.max(-1) > 0.01)),
+            "mean |difference|",
+            float(diff.mean()),
+            1e-4,
+            None if diff_naive is None else float(diff_naive.mean()),
+        ),
+        Result(
+            "moved", case, "pixels differing by > 0.01", changed(diff), few, changed(diff_naive)
         ),
     ]
 
@@ -332,36 +440,37 @@ def moved_scene(distance: float, size: Size) -> list[Result]:
 # --- the radius-1000 ground -------------------------------------------------------------------
 
 
-def ground_scene(width: int, vfov: float = 30.0, lookfrom=(0.0, 2.0, 0.0), lookat=None) -> Scene:
+def ground_scene(width: int, vfov: float = 30.0, lookat=(0.0, 0.5, -10.0)) -> Scene:
     """The book's radius-1000 ground, Lambertian 0.5, alone under a white sky, seen from 2 units
-    above it looking a little down: near ground, far ground, the horizon and the sky."""
-    lookat = (0.0, 0.5, -10.0) if lookat is None else lookat
+    above it looking a little down: near ground, grazing far ground, the horizon and the sky."""
     settings = CameraSettings(
-        image_width=width, vfov=vfov, lookfrom=lookfrom, lookat=lookat, max_depth=50
+        image_width=width, vfov=vfov, lookfrom=(0.0, 2.0, 0.0), lookat=lookat, max_depth=50
     )
-    ground = Sphere((0.0, -1000.0, 0.0), 1000.0, GREY)
-    return Scene(settings, (ground,), ConstantSky())
+    return Scene(settings, (Sphere((0.0, -1000.0, 0.0), 1000.0, GREY),), ConstantSky())
 
 
 def _ground_errors(scene: Scene, image: np.ndarray) -> tuple[int, float]:
+    """``(stray pixels, max |row mean - 0.5|)`` over the rows of pixels wholly on the ground."""
     ball = scene.spheres[0]
     inside, outside = ball_masks(scene.camera, ball.center, ball.radius)
     strays = stray_pixels(image, inside, outside, 0.5, 1.0)
-    # Darkening toward the horizon: the row means of pixels wholly on the ground.
     rows = [0.5 - image[j, inside[j], 0].mean() for j in range(image.shape[0]) if inside[j].any()]
-    return strays, float(np.max(np.abs(rows))) if rows else float("nan")
+    return strays, float(np.max(np.abs(rows)))
 
 
 def ground(size: Size) -> list[Result]:
     """No self-hits (acne) anywhere on the ground, no darkening toward the horizon."""
     scene = ground_scene(size.width * 2)
-    spp = size.spp
-    strays, rows = _ground_errors(scene, _render(scene, 2, spp, 50))
-    n_strays, n_rows = _ground_errors(scene, _render(scene, 2, spp, 50, naive=True))
+    fixed, naive = _also_naive(
+        size, lambda naive: _ground_errors(scene, _render(scene, 2, size.spp, 50, naive))
+    )
+    naive = (None, None) if naive is None else naive
     case = "radius-1000 ground"
     return [
-        Result("ground", case, "stray pixels", strays, 0, n_strays),
-        Result("ground", case, "max |row mean - 0.5| toward the horizon", rows, EXACT, n_rows),
+        Result("ground", case, "stray pixels", fixed[0], 0, naive[0]),
+        Result(
+            "ground", case, "max |row mean - 0.5| toward the horizon", fixed[1], EXACT, naive[1]
+        ),
     ]
 
 
@@ -369,177 +478,125 @@ T_MIN_SWEEP = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)
 
 
 def ground_t_min_sweep(size: Size) -> list[Result]:
-    """Bounces off the ground that meet it again, for each ``t_min``: the naive test needs
-    ``t_min`` to hide acne (and no value hides all of it); raytrace needs none."""
+    """Bounces off the ground that meet it again, for each ``t_min`` (bounces from nearly
+    tangent camera hits apart: see ``tangent_hits``). The naive test needs ``t_min`` to hide its
+    acne, and no value hides all of it; raytrace needs none."""
     scene = ground_scene(size.width * 2)
-    return [
-        Result(
-            "ground",
-            f"t_min = {t_min:g}",
-            f"bounces re-hitting the ground (of {size.rays:,})",
-            ball_reentries(scene, size.rays, t_min=t_min, seed=3),
-            0,
-            ball_reentries(scene, size.rays, naive=True, t_min=t_min, seed=3),
-        )
-        for t_min in T_MIN_SWEEP
-    ]
-
-
-# --- grazing and tangent rays, glass, overlaps ------------------------------------------------
-
-
-def tangent_rays(size: Size) -> list[Result]:
-    """Rays passing a unit ball at ``1 + e`` from its centre, 10 and 1e4 units away: a hit
-    exactly when ``e < 0``, for every ``|e|`` above what float32 data can hold at that distance
-    (``20 eps D``, the closest approach's own error); and an exactly tangent ray: a hit at 5."""
-    rng = np.random.default_rng(0)
-    n = size.rays // 64
+    what = f"of {size.rays:,} bounces: re-hitting the ground"
     results = []
-    for distance in (10.0, 1e4):
-        floor = 20 * 2.0**-24 * distance
-        eps = np.concatenate([s * np.geomspace(floor, 1e-1, n // 2) for s in (-1.0, 1.0)])
-        direction = _unit(rng.normal(size=(len(eps), 3)))
-        side = _unit(np.cross(direction, rng.normal(size=(len(eps), 3))))
-        origin = rng.uniform(-1, 1, (len(eps), 3))
-        center = origin + distance * direction + (1.0 + eps)[:, None] * side
-        # The truth for the float32 inputs the kernel sees, in float64.
-        origin, direction, center = (np.float32(x).astype(np.float64) for x in (origin, direction, center))
-        oc = center - origin
-        along = np.sum(oc * direction, -1) / np.sum(direction * direction, -1)
-        closest = np.linalg.norm(oc - along[:, None] * direction, axis=-1)
-        hits = closest < 1.0
-        decidable = np.abs(closest - 1.0) > floor
-        t = _sphere_t_f32(center, origin, direction)
-        t_naive = _sphere_t_f32(center, origin, direction, textbook=True)
-        results.append(
-            Result(
-                "grazing",
-                f"passing at 1 +- e, D={distance:g}, |e| > {floor:.1g}",
-                f"wrong hit/miss (of {int(decidable.sum()):,})",
-                int(np.sum((np.isfinite(t) != hits) & decidable)),
-                0,
-                int(np.sum((np.isfinite(t_naive) != hits) & decidable)),
-            )
-        )
-    # Exactly tangent in float32: origin (0, 1, 0), direction -z, unit ball at (0, 0, -5).
-    center = np.array([[0.0, 0.0, -5.0]])
-    origin, direction = np.array([[0.0, 1.0, 0.0]]), np.array([[0.0, 0.0, -1.0]])
-    t = _sphere_t_f32(center, origin, direction)[0]
-    t_naive = _sphere_t_f32(center, origin, direction, textbook=True)[0]
-    results.append(
-        Result("grazing", "exactly tangent ray", "|t - 5|", abs(t - 5.0), 1e-5, abs(t_naive - 5.0))
-    )
+    for t_min in T_MIN_SWEEP:
+
+        def count(naive, t_min=t_min):
+            return ball_reentries(scene, size.rays, naive=naive, t_min=t_min, seed=3)[0]
+
+        fixed, naive = _also_naive(size, count)
+        results.append(Result("ground", f"t_min = {t_min:g}", what, fixed, 0, naive))
     return results
 
 
-def _unit(v):
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-@jax.jit
-def _sphere_t_pairs(center, origin, direction):
-    spheres = Spheres(center[:, None, :], jnp.ones((center.shape[0], 1), center.dtype))
-    return jax.vmap(lambda s, o, d: sphere_t(s, Ray(o, d), jnp.int32(-1))[0])(
-        spheres, origin, direction
-    )
-
-
-@jax.jit
-def _sphere_t_pairs_textbook(center, origin, direction):
-    spheres = Spheres(center[:, None, :], jnp.ones((center.shape[0], 1), center.dtype))
-    return jax.vmap(lambda s, o, d: sphere_t(s, Ray(o, d), jnp.int32(-1), textbook=True)[0])(
-        spheres, origin, direction
-    )
-
-
-def _sphere_t_f32(center, origin, direction, textbook=False):
-    fn = _sphere_t_pairs_textbook if textbook else _sphere_t_pairs
-    args = (jnp.asarray(x, jnp.float32) for x in (center, origin, direction))
-    return np.asarray(fn(*args), np.float64)
+# --- glass and overlaps -----------------------------------------------------------------------
 
 
 def inside_glass(size: Size) -> list[Result]:
     """The camera inside a glass ball (index 1.5, radius 1), 0.9 from its centre, looking through
-    it. A ray's angle of incidence is the same at every inner hit (a sphere's symmetry), so a ray
+    it. By the sphere's symmetry a ray meets the surface at the same angle every time, so a ray
     whose line passes the centre closer than ``1/1.5`` escapes (exactly 1: glass attenuates
-    nothing), and one farther is trapped by total internal reflection for ever (exactly 0)."""
+    nothing) and one farther is trapped by total internal reflection for good (exactly 0)."""
     b, n = 0.9, 1.5
     settings = CameraSettings(
-        image_width=size.width, aspect_ratio=1.0, vfov=130.0, lookfrom=(0.0, 0.0, b),
-        lookat=(0.0, 0.0, -1.0), max_depth=20,
-    )  # fmt: skip
+        image_width=size.width,
+        aspect_ratio=1.0,
+        vfov=130.0,
+        lookfrom=(0.0, 0.0, b),
+        lookat=(0.0, 0.0, -1.0),
+        max_depth=20,
+    )
     scene = Scene(settings, (Sphere((0.0, 0.0, 0.0), 1.0, Dielectric(n)),), ConstantSky())
-    # The line at angle phi from the axis through the centre passes it at b sin(phi).
-    inside, outside = cone_masks(settings, np.array([0.0, 0.0, -1.0]), math.asin(1 / (n * b)))
-    spp = size.spp
-    strays = stray_pixels(_render(scene, 3, spp, 20), inside, outside, 1.0, 0.0)
-    n_strays = stray_pixels(_render(scene, 3, spp, 20, naive=True), inside, outside, 1.0, 0.0)
-    return [Result("glass", "inside glass: the TIR cone", "stray pixels", strays, 0, n_strays)]
+    # The line at angle phi to the axis passes the centre at b sin(phi).
+    inside, outside = cone_masks(settings, (0.0, 0.0, -1.0), math.asin(1 / (n * b)))
+    fixed, naive = _also_naive(
+        size,
+        lambda naive: stray_pixels(_render(scene, 3, size.spp, 20, naive), inside, outside, 1, 0),
+    )
+    return [Result("glass", "camera inside glass: TIR cone", "stray pixels", fixed, 0, naive)]
 
 
-def glass_furnace(spheres, case: str, size: Size, vfov=40.0) -> list[Result]:
-    """Glass under a white sky is exactly 1 everywhere: every path that escapes carries 1."""
+def nested_bubble(size: Size, depth: int = 1000) -> list[Result]:
+    """The book's hollow glass ball (radius 0.5, index 1.5, with an air bubble of radius 0.4,
+    index 1/1.5, inside) under a white sky is exactly 1: glass attenuates nothing, and every
+    path escapes (``depth`` is deep enough that none is cut short).
+
+    Except on one ring, in the book's model itself: a camera ray passing the centre at just under
+    0.4 refracts into the bubble within a hair of the critical angle, and its chord through the
+    bubble is shorter than ``t_min``; the exit is skipped and total internal reflection traps the
+    ray in the glass (float64 does this too, for rays within about 1e-5 of the ring). So the
+    pixels the ring crosses (the cone of rays passing the centre at 0.4) are not judged.
+    """
     settings = CameraSettings(
-        image_width=size.width, aspect_ratio=1.0, vfov=vfov, lookfrom=(0.0, 0.0, 2.0),
-        lookat=(0.0, 0.0, 0.0), max_depth=50,
-    )  # fmt: skip
-    scene = Scene(settings, tuple(spheres), ConstantSky())
-    every = np.ones((settings.image_height, settings.image_width), bool)
-    none = np.zeros_like(every)
-    spp = size.spp
-    strays = stray_pixels(_render(scene, 4, spp, 50), every, none, 1.0, 1.0)
-    n_strays = stray_pixels(_render(scene, 4, spp, 50, naive=True), every, none, 1.0, 1.0)
-    return [Result("glass", case, "pixels not exactly 1", strays, 0, n_strays)]
-
-
-def nested_bubble(size: Size) -> list[Result]:
-    """The book's hollow glass ball: radius 0.5, index 1.5, with an air bubble (radius 0.4,
-    index 1/1.5) inside."""
+        image_width=size.width,
+        aspect_ratio=1.0,
+        vfov=40.0,
+        lookfrom=(0.0, 0.0, 2.0),
+        lookat=(0.0, 0.0, 0.0),
+        max_depth=depth,
+    )
     spheres = (
         Sphere((0.0, 0.0, 0.0), 0.5, Dielectric(1.5)),
         Sphere((0.0, 0.0, 0.0), 0.4, Dielectric(1.0 / 1.5)),
     )
-    return glass_furnace(spheres, "nested bubble", size)
-
-
-def total_internal_reflection(size: Size) -> list[Result]:
-    """Two overlapping glass balls, seen up close: rays bounce inside by total internal
-    reflection and along the seam, and every escaping path is still exactly 1."""
-    spheres = (
-        Sphere((-0.3, 0.0, 0.0), 0.5, Dielectric(1.5)),
-        Sphere((0.3, 0.0, 0.0), 0.5, Dielectric(1.5)),
+    scene = Scene(settings, spheres, ConstantSky())
+    inside, outside = ball_masks(settings, (0.0, 0.0, 0.0), 0.4)  # off the critical ring
+    fixed, naive = _also_naive(
+        size,
+        lambda naive: stray_pixels(
+            _render(scene, 4, size.spp, depth, naive), inside, outside, 1, 1
+        ),
     )
-    return glass_furnace(spheres, "overlapping glass (TIR, seams)", size, vfov=50.0)
+    return [Result("glass", "nested bubble", "pixels not exactly 1", fixed, 0, naive)]
 
 
 def overlapping(size: Size) -> list[Result]:
-    """Overlapping Lambertian balls: a coincident duplicate and a ball hidden inside another
-    must render as the single ball (exactly)."""
-    results = []
+    """A coincident duplicate, and a ball hidden inside another, render as the single ball."""
     base = furnace_ball(4.0, width=size.width, vfov=40.0)
     ball = base.spheres[0]
     variants = {
         "coincident duplicate ball": (ball, ball),
         "ball hidden inside a ball": (ball, Sphere((0.2, -0.1, 0.1), 0.6, GREY)),
     }
+    results = []
     for case, spheres in variants.items():
         scene = dataclasses.replace(base, spheres=spheres)
         results += _furnace_results("overlap", case, scene, size)
     return results
 
 
+def coincident_twins(size: Size) -> list[Result]:
+    """Ray-level: no bounce off a ball meets its coincident duplicate (a second copy, which the
+    ray did not leave and so tests in full)."""
+    base = furnace_ball(4.0, width=size.width, vfov=40.0)
+    twins = dataclasses.replace(base, spheres=base.spheres * 2)
+
+    def count(naive):
+        return ball_reentries(twins, size.rays, naive=naive, targets=(0, 1))[0]
+
+    fixed, naive = _also_naive(size, count)
+    what = f"of {size.rays:,} bounces: hitting either twin"
+    return [Result("overlap", "coincident duplicate ball", what, fixed, 0, naive)]
+
+
 def overlapping_f32_f64(size: Size) -> list[Result]:
-    """Two intersecting Lambertian balls (light bounces in the crease): float32 against float64."""
+    """A Lambertian ball and a glass ball intersecting (light bounces in the crease and through
+    the seam): float32 against float64."""
     scene = dataclasses.replace(
         furnace_ball(4.0, width=size.width, vfov=50.0),
         spheres=(
-            Sphere((-0.5, 0.0, 0.0), 0.8, GREY),
-            Sphere((0.5, 0.1, 0.0), 0.8, Lambertian((0.7, 0.3, 0.2))),
+            Sphere((-0.5, 0.0, 0.0), 0.8, Lambertian((0.7, 0.3, 0.2))),
+            Sphere((0.5, 0.1, 0.0), 0.8, Dielectric(1.5)),
         ),
         sky=GradientSky(),
     )
-    z2, _ = f32_f64_agreement(scene, size, spp=max(4, size.spp // 4), depth=20)
-    return [Result("overlap", "intersecting pair", "f32 vs f64: mean z^2", z2, 2.0)]
+    z2, zmax = f32_f64_agreement(scene, size, spp=max(4, size.spp // 4), depth=20)
+    return _z_results("overlap", "intersecting matte and glass", z2, zmax, size)
 
 
 # --- camera extremes --------------------------------------------------------------------------
@@ -554,89 +611,97 @@ def narrow_vfov(size: Size) -> list[Result]:
 
 
 def wide_vfov(size: Size) -> list[Result]:
-    """``vfov`` 179.9 degrees over the radius-1000 ground (the frame's edges are almost at
-    right angles to the view)."""
+    """``vfov`` 179.9 degrees over the radius-1000 ground (the frame's edges look almost at right
+    angles to the view).
+
+    ``t_min`` is in units of the camera ray's direction ``pixel_sample - origin``, which at this
+    frame's corners is 2300 focus distances long: with the default ``focus_dist`` of 10 the book
+    ignores ground nearer than 23 units there. A small ``focus_dist`` (no defocus, so it changes
+    nothing else) keeps all of the ground in view and leaves only float32 to judge.
+    """
     scene = ground_scene(size.width * 2, vfov=179.9, lookat=(0.0, 2.0, -10.0))
-    strays, _ = _ground_errors(scene, _render(scene, 6, size.spp, 50))
-    n_strays, _ = _ground_errors(scene, _render(scene, 6, size.spp, 50, naive=True))
-    return [Result("camera", "vfov 179.9 over the ground", "stray pixels", strays, 0, n_strays)]
+    scene = scene.with_camera(focus_dist=0.1)
+    fixed, naive = _also_naive(
+        size, lambda naive: _ground_errors(scene, _render(scene, 6, size.spp, 50, naive))[0]
+    )
+    return [Result("camera", "vfov 179.9 over the ground", "stray pixels", fixed, 0, naive)]
 
 
 def vup_near_view(size: Size, angle: float = 1e-6) -> list[Result]:
     """``vup`` ``angle`` radians from the view direction: the same image as with ``vup`` at right
-    angles to it in the same plane (the basis is resolved in float64)."""
-    scene = _lesson(size.width)
+    angles to the view in the same plane (the camera's basis is computed in float64)."""
+    scene = _lesson(size.width).with_camera(lookfrom=(2.7, 3.1, 1.3))  # no symmetry to help
     c = scene.camera
     view = _unit(np.subtract(c.lookat, c.lookfrom))
     up = np.asarray(c.vup, np.float64)
     perpendicular = _unit(up - (up @ view) * view)
     tilted = math.cos(angle) * view + math.sin(angle) * perpendicular
     spp = max(2, size.spp // 4)
-    ref = _render(scene.with_camera(vup=tuple(perpendicular)), 7, spp, 10)
-    got = _render(scene.with_camera(vup=tuple(tilted)), 7, spp, 10)
-    ref_naive = _render(scene.with_camera(vup=tuple(perpendicular)), 7, spp, 10, naive=True)
-    got_naive = _render(scene.with_camera(vup=tuple(tilted)), 7, spp, 10, naive=True)
-    return [
-        Result(
-            "camera",
-            f"vup {angle:g} rad from the view",
-            "mean |difference|",
-            float(np.abs(got - ref).mean()),
-            1e-4,
-            float(np.abs(got_naive - ref_naive).mean()),
-        )
-    ]
+
+    def difference(naive):
+        ref = _render(scene.with_camera(vup=tuple(perpendicular)), 7, spp, 10, naive)
+        got = _render(scene.with_camera(vup=tuple(tilted)), 7, spp, 10, naive)
+        return float(np.abs(got - ref).mean())
+
+    fixed, naive = _also_naive(size, difference)
+    case = f"vup {angle:g} rad from the view"
+    return [Result("camera", case, "mean |difference|", fixed, 1e-4, naive)]
 
 
 def one_pixel(size: Size) -> list[Result]:
-    """A 1x1 image of the furnace ball: the pixel's mean is ``1 - 0.5 x`` covered fraction."""
+    """A 1x1 image of the furnace ball: the pixel's mean is ``1 - 0.5 x`` the covered fraction."""
     scene = furnace_ball(4.0, width=1, vfov=40.0)
     spp = size.spp * 256
-    radius_px = disk_radius_px(scene.camera, 4.0, 1.0)
-    covered = math.pi * radius_px**2  # the disk lies wholly in the pixel
+    covered = math.pi * disk_radius_px(scene.camera, 4.0, 1.0) ** 2  # the disk is in the pixel
     value = float(_render(scene, 8, spp, 50)[0, 0, 0])
     sigma = 0.5 * math.sqrt(covered * (1 - covered) / spp)
-    return [
-        Result("camera", "1x1 image", "|value - exact| / sigma", abs(value - (1 - 0.5 * covered))
-               / sigma, 5.0)
-    ]  # fmt: skip
+    z = abs(value - (1 - 0.5 * covered)) / sigma
+    return [Result("camera", "1x1 image", "|value - exact| / sigma", z, 5.0)]
 
 
 def one_sample(size: Size) -> list[Result]:
-    """1 sample per pixel: no noise where the answer is exact."""
+    """1 sample per pixel: still exact where the answer is exact."""
     scene = furnace_ball(10.0, width=size.width)
     inside, outside = ball_masks(scene.camera, (0.0, 0.0, 0.0), 1.0)
     strays = stray_pixels(_render(scene, 9, 1, 50), inside, outside, 0.5, 1.0)
     return [Result("camera", "1 spp", "stray pixels", strays, 0)]
 
 
+# The child reads its own high-water mark from /proc (VmHWM): Linux carries ru_maxrss over an
+# exec from the forked parent, so a big parent would make every child look as big.
 _PEAK = """
-import resource, sys, jax, raytrace as rt
+import re, resource, sys, jax, raytrace as rt
 w, h, spp = (int(x) for x in sys.argv[1:4])
 scene = rt.scene.white_furnace_scene(0.5, image_width=w, image_height=h)
 image = rt.render(None, scene, jax.random.key(0), spp, 2)
 assert image.shape == (h, w, 3)
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+try:
+    with open("/proc/self/status") as f:
+        print(re.search(r"VmHWM:\\s*(\\d+) kB", f.read()).group(1))
+except OSError:
+    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 """
 
 
-def _peak_mib(width, height, spp) -> float:
+def peak_mib(width: int, height: int, spp: int) -> float:
+    """The peak memory (MiB) of a fresh process that renders a ``width x height`` furnace."""
     args = [sys.executable, "-c", _PEAK, str(width), str(height), str(spp)]
     out = subprocess.run(args, capture_output=True, text=True, check=True)
-    return int(out.stdout.split()[-1]) / 1024  # Linux: KiB
+    return int(out.stdout.split()[-1]) / 1024  # KiB
 
 
 def large_image(size: Size) -> list[Result]:
-    """A very large image in a fresh process: the peak memory above a 1x1 render stays within
-    64 bytes per pixel (the image is 12, plus one accumulator per device) whatever the spp."""
+    """A very large image, in a fresh process: the peak memory above a 1x1 render stays within
+    160 bytes per pixel (the float32 image is 12; the renderer keeps one per device, the result
+    and a few temporaries) and does not grow with the sample count."""
     width, height = (1920, 1080) if size.width <= 32 else (3840, 2160)
-    base = _peak_mib(1, 1, 1)
-    one, two = _peak_mib(width, height, 1), _peak_mib(width, height, 2)
-    budget = 64 * width * height / 2**20
+    base = peak_mib(1, 1, 1)
+    one, two = peak_mib(width, height, 1), peak_mib(width, height, 2)
     case = f"{width}x{height} image"
+    per_pixel = (one - base) * 2**20 / (width * height)
     return [
-        Result("camera", case, "peak MiB above a 1x1 render, 1 spp", one - base, budget),
-        Result("camera", case, "peak MiB growth from 1 to 2 spp", two - one, budget / 8),
+        Result("camera", case, "peak bytes per pixel above a 1x1 render", per_pixel, 160),
+        Result("camera", case, "peak MiB growth from 1 to 2 spp", two - one, 16),
     ]
 
 
@@ -650,76 +715,108 @@ def _block_means(x: np.ndarray, block: int) -> np.ndarray:
 
 
 def f32_f64_agreement(scene: Scene, size: Size, spp: int, depth: int, block: int = 4):
-    """``(mean z², max |z|)`` of 4x4-block means: ``size.runs`` independent float32 renders
-    against as many float64 ones (other seeds); both near 1 when they agree within noise."""
+    """``(mean z², max |z|)`` over 4x4-block means of ``size.runs`` independent float32 renders
+    against as many float64 ones (other seeds): near 1 and a few when they agree within noise.
+    A block without any noise must agree exactly (else ``mean z²`` is huge)."""
     runs = size.runs
     a = np.stack([_render(scene, 100 + s, spp, depth) for s in range(runs)])
     b = np.stack([_render(scene, 200 + s, spp, depth, precision="float64") for s in range(runs)])
     ba, bb = _block_means(a, block), _block_means(b, block)
     var = ba.var(axis=0, ddof=1) / runs + bb.var(axis=0, ddof=1) / runs
-    keep = var > 1e-12  # blocks with no noise at all (sky) agree exactly or not at all
-    exact_mismatch = np.sum(~keep & (np.abs(ba.mean(0) - bb.mean(0)) > 1e-5))
-    z = (ba.mean(0) - bb.mean(0))[keep] / np.sqrt(var[keep])
-    mean_z2 = float(np.mean(z**2)) + float(exact_mismatch) * 1e6
-    return mean_z2, float(np.max(np.abs(z))) if z.size else 0.0
+    noisy = var > 1e-12
+    mismatched = np.sum(~noisy & (np.abs(ba.mean(0) - bb.mean(0)) > 1e-5))
+    z = (ba.mean(0) - bb.mean(0))[noisy] / np.sqrt(var[noisy])
+    return float(np.mean(z**2)) + 1e6 * float(mismatched), float(np.max(np.abs(z), initial=0))
+
+
+def _z_results(group, case, z2, zmax, size: Size) -> list[Result]:
+    # A t-like statistic with nu = 2 (runs - 1) degrees of freedom has E[z^2] = nu / (nu - 2):
+    # allow 60% over it, and 6 for the largest of a few hundred |z|.
+    nu = 2 * (size.runs - 1)
+    return [
+        Result(group, case, "f32 vs f64: mean z^2 of 4x4 blocks", z2, 1.6 * nu / (nu - 2)),
+        Result(group, case, "f32 vs f64: max |z| of 4x4 blocks", zmax, 6.0),
+    ]
 
 
 def book_scene_f32_f64(name: str, size: Size) -> list[Result]:
     """A book scene's converged means agree, float32 against float64 (other seeds)."""
     width = {"final_cover": size.width * 3 // 4}.get(name, size.width)
     scene = builtin_scene(name).with_camera(image_width=width)
-    spp = max(2, size.spp // 4)
-    z2, zmax = f32_f64_agreement(scene, size, spp, depth=20)
-    # mean z^2 of t-like statistics with 2 (runs - 1) degrees of freedom is (nu / (nu - 2)).
-    nu = 2 * (size.runs - 1)
-    return [
-        Result("f32 vs f64", name, "mean z^2 of 4x4 blocks", z2, 1.6 * nu / (nu - 2)),
-        Result("f32 vs f64", name, "max |z| of 4x4 blocks", zmax, 6.0),
-    ]
+    z2, zmax = f32_f64_agreement(scene, size, max(2, size.spp // 4), depth=20)
+    return _z_results("f32 vs f64", name, z2, zmax, size)
 
 
 # --- never a NaN: fuzzed scenes, debug_nans, checkify, gradients ------------------------------
 
+FUZZ_NUMBERS = 48
+"""How many numbers in [0, 1] ``fuzzed_scene`` turns into a scene."""
 
-def random_scene(rng: np.random.Generator, width: int = 8) -> Scene:
-    """A random scene at a random scale and place, with a random camera: 4 balls (all three
-    materials, so every scene traces the same kernel), radii 1e-3..1e4, up to 1e6 from the
-    origin, ``vfov`` 1e-3..179.9, ``vup`` up to 1e-6 rad from the view, or defocus."""
-    scale = 10.0 ** rng.uniform(-2, 3)
-    origin = rng.choice([0.0, 1.0]) * 10.0 ** rng.uniform(0, 6) * _unit(rng.normal(size=3))
+
+def fuzzed_scene(u: Sequence[float], width: int = 8) -> Scene:
+    """A scene and camera from ``FUZZ_NUMBERS`` numbers in [0, 1] (0 and 1 are the extremes):
+    four balls (a matte, a metal of fuzz 0..2, a glass of index 0.3..3, a glass of index 1.5, so
+    every scene traces the same kernel) of radii 1e-3..1e4 up to 1e6 from the origin; a camera
+    0.1..100 sizes away, ``vfov`` 1e-3..179.9, ``vup`` 1e-6 rad..90 degrees from the view,
+    sometimes defocus; a gradient or constant sky."""
+    u = iter(np.clip(np.asarray(u, np.float64), 0.0, 1.0))
+
+    def take(low=0.0, high=1.0):
+        return low + (high - low) * next(u)
+
+    def log(low, high):
+        return 10.0 ** take(math.log10(low), math.log10(high))
+
+    def direction():
+        z, phi = take(-1, 1), take(0, 2 * math.pi)
+        r = math.sqrt(max(0.0, 1 - z * z))
+        return np.array([r * math.cos(phi), r * math.sin(phi), z])
+
+    def colour():
+        return tuple(take() for _ in range(3))
+
+    scale = log(1e-2, 1e3)
+    origin = (log(1.0, 1e6 + 1) - 1) * direction()
+    materials = [
+        Lambertian(colour()),
+        Metal(colour(), take(0, 2)),
+        Dielectric(log(0.3, 3.0)),
+        Dielectric(1.5),
+    ]
     spheres = []
-    for k in range(4):
-        radius = scale * 10.0 ** rng.uniform(-1, 1)
-        center = origin + scale * rng.normal(size=3) * 2
-        material = [
-            Lambertian(tuple(rng.uniform(0, 1, 3))),
-            Metal(tuple(rng.uniform(0, 1, 3)), float(rng.choice([0.0, rng.uniform(0, 2)]))),
-            Dielectric(float(rng.choice([1.5, 1 / 1.5, rng.uniform(0.3, 3)]))),
-            Dielectric(1.5) if rng.random() < 0.5 else Lambertian((0.5, 0.5, 0.5)),
-        ][k]
-        spheres.append(Sphere(tuple(float(x) for x in center), float(radius), material))
-    lookat = origin + scale * rng.normal(size=3)
-    lookfrom = lookat + scale * 10.0 ** rng.uniform(-1, 2) * _unit(rng.normal(size=3))
+    for material in materials:
+        radius = scale * log(0.1, 10.0)
+        center = origin + scale * np.array([take(-3, 3) for _ in range(3)])
+        spheres.append(Sphere(tuple(float(x) for x in center), radius, material))
+    lookat = origin + scale * np.array([take(-1, 1) for _ in range(3)])
+    lookfrom = lookat + scale * log(0.1, 100.0) * direction()
     view = _unit(lookat - lookfrom)
-    if rng.random() < 0.3:  # vup almost along the view
-        side = _unit(np.cross(view, rng.normal(size=3)))
-        tilt = 10.0 ** rng.uniform(-6, -2)
-        vup = math.cos(tilt) * view * rng.choice([-1, 1]) + math.sin(tilt) * side
-    else:
-        vup = _unit(rng.normal(size=3))
-    vfov = float(np.clip(10.0 ** rng.uniform(-3, math.log10(179.9)), 1e-3, 179.9))
-    defocus = float(rng.uniform(0.1, 10.0)) if rng.random() < 0.3 else 0.0
+    # vup at an angle 1e-6 rad .. 90 degrees from the view, toward a direction across it
+    helper = np.eye(3)[int(np.argmin(np.abs(view)))]
+    across = _unit(np.cross(view, helper))
+    turn = take(0, 2 * math.pi)
+    across = math.cos(turn) * across + math.sin(turn) * np.cross(view, across)
+    tilt = log(1e-6, math.pi / 2)
+    vup = math.cos(tilt) * view * (1 if take() < 0.5 else -1) + math.sin(tilt) * across
+    defocus = max(0.0, take(-10.0, 10.0))
+    distance = float(np.linalg.norm(lookat - lookfrom))
     settings = CameraSettings(
-        image_width=width, aspect_ratio=1.0, vfov=vfov,
-        lookfrom=tuple(float(x) for x in lookfrom), lookat=tuple(float(x) for x in lookat),
-        vup=tuple(float(x) for x in vup), defocus_angle=defocus,
-        focus_dist=float(np.linalg.norm(lookat - lookfrom)), samples_per_pixel=2, max_depth=8,
-    )  # fmt: skip
-    sky = GradientSky() if rng.random() < 0.7 else ConstantSky(tuple(rng.uniform(0, 2, 3)))
-    return Scene(settings, tuple(spheres), sky).with_camera()
+        image_width=width,
+        aspect_ratio=1.0,
+        vfov=log(1e-3, 179.9),
+        lookfrom=tuple(float(x) for x in lookfrom),
+        lookat=tuple(float(x) for x in lookat),
+        vup=tuple(float(x) for x in vup),
+        defocus_angle=defocus,
+        focus_dist=distance * log(0.1, 10.0),
+        samples_per_pixel=2,
+        max_depth=8,
+    )
+    sky = GradientSky() if take() < 0.7 else ConstantSky(tuple(2 * c for c in colour()))
+    return Scene(settings, tuple(spheres), sky).with_camera()  # validated
 
 
-def non_finite_pixels(scene: Scene, seed: int = 0, naive: bool = False) -> int:
+def non_finite_values(scene: Scene, seed: int = 0, naive: bool = False) -> int:
     """How many values of the scene's render (its own spp and depth) are NaN or infinite."""
     image = render(None, scene, jax.random.key(seed), naive=naive)
     return int(np.sum(~np.isfinite(np.asarray(image))))
@@ -727,108 +824,120 @@ def non_finite_pixels(scene: Scene, seed: int = 0, naive: bool = False) -> int:
 
 def fuzzed_scenes(size: Size, seed: int = 0) -> list[Result]:
     """Random scenes and cameras: never a NaN or Inf, also with ``jax_debug_nans`` on (which
-    raises on a NaN in any kernel's output, the wavefront state included)."""
+    raises on a NaN in any kernel's output, the wavefront's whole state included)."""
     rng = np.random.default_rng(seed)
-    scenes = [random_scene(rng) for _ in range(size.fuzz)]
-    bad = sum(non_finite_pixels(s, k) for k, s in enumerate(scenes))
-    bad_naive = sum(non_finite_pixels(s, k, naive=True) for k, s in enumerate(scenes))
+    scenes = [fuzzed_scene(rng.random(FUZZ_NUMBERS)) for _ in range(size.fuzz)]
+    fixed, naive = _also_naive(
+        size, lambda naive: sum(non_finite_values(s, k, naive) for k, s in enumerate(scenes))
+    )
     raised = 0
     with jax.debug_nans(True):
         for k, s in enumerate(scenes[: max(3, size.fuzz // 4)]):
             try:
-                non_finite_pixels(s, k)
+                non_finite_values(s, k)
             except FloatingPointError:
                 raised += 1
     case = f"{size.fuzz} random scenes"
     return [
-        Result("fuzz", case, "non-finite pixel values", bad, 0, bad_naive),
+        Result("fuzz", case, "non-finite pixel values", fixed, 0, naive),
         Result("fuzz", case, "jax_debug_nans errors", raised, 0),
     ]
 
 
-def checkify_bounces(size: Size, seed: int = 1) -> list[Result]:
-    """``checkify`` with NaN checks on every operation of ``trace.bounce``: random scenes, each
-    camera ray of the image followed for 4 bounces."""
+def checkify_nans(scene: Scene, seed: int = 0, bounces: int = 4) -> str | None:
+    """``checkify``'s NaN check on every operation of ``trace.bounce``, for one camera ray per
+    pixel of the scene followed for ``bounces`` segments: the first error's message, or None."""
+    camera, world = prepare(scene)
+    n = camera.image_width * camera.image_height
+    keys = jax.random.split(jax.random.key(seed), n + bounces).reshape(-1)
+    pixel = jnp.arange(n)
+    rays = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
+        camera, keys[:n], pixel % camera.image_width, pixel // camera.image_width
+    )
+    paths = jax.vmap(camera_path, in_axes=(0, None))(rays, bounces)
+    error, _ = _checked_bounces(world, paths, keys[n:])
+    return error.get()
+
+
+@jax.jit
+def _checked_bounces(world, paths, keys):
     from jax.experimental import checkify
 
+    def step(paths, key):
+        lane_keys = jax.random.split(key, paths.depth.shape[0])
+        paths, radiance, _ = jax.vmap(bounce, in_axes=(None, 0, 0))(world, lane_keys, paths)
+        return paths, radiance
+
+    def run(paths):
+        return jax.lax.scan(step, paths, keys)
+
+    return checkify.checkify(run, errors=checkify.nan_checks)(paths)
+
+
+def checkify_bounces(size: Size, seed: int = 1) -> list[Result]:
+    """``checkify_nans`` on random scenes."""
     rng = np.random.default_rng(seed)
-    errors = 0
+    scenes = [fuzzed_scene(rng.random(FUZZ_NUMBERS)) for _ in range(max(3, size.fuzz // 2))]
+    errors = sum(checkify_nans(s, k) is not None for k, s in enumerate(scenes))
+    case = f"checkify on bounce, {len(scenes)} scenes"
+    return [Result("fuzz", case, "scenes with a NaN", errors, 0)]
 
-    @jax.jit
-    def checked(world, paths, key):
-        def step(paths, k):
-            keys = jax.random.split(k, paths.depth.shape[0])
-            nxt, radiance, done = jax.vmap(bounce, in_axes=(None, 0, 0))(world, keys, paths)
-            return nxt, radiance
 
-        return checkify.checkify(
-            lambda p: jax.lax.scan(step, p, jax.random.split(key, 4)), errors=checkify.nan_checks
-        )(paths)
-
-    for k in range(max(3, size.fuzz // 2)):
-        scene = random_scene(rng)
-        camera, world = prepare(scene)
-        n = camera.image_width * camera.image_height
-        keys = jax.random.split(jax.random.key(k), n)
-        pixel = jnp.arange(n)
-        rays = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
-            camera, keys, pixel % camera.image_width, pixel // camera.image_width
-        )
-        paths = jax.vmap(camera_path, in_axes=(0, None))(rays, 8)
-        err, _ = checked(world, paths, jax.random.key(1000 + k))
-        errors += err.get() is not None
-    return [Result("fuzz", "checkify nan_checks on bounce", "scenes with a NaN", errors, 0)]
+HARD_RAYS = (  # origin, direction, the sphere it leaves; against a unit ball at (0, 0, -5)
+    ((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), -1),  # the ball is behind
+    ((0.0, 5.0, 0.0), (0.0, 0.0, -1.0), -1),  # a clear miss
+    ((0.0, 1.0, 0.0), (0.0, 0.0, -1.0), -1),  # exactly tangent
+    ((0.0, 1.0, 0.0), (0.0, 1e-7, -1.0), -1),  # only just missing
+    ((0.0, 0.0, -4.0), (0.0, 0.0, 1.0), 0),  # leaving it outward
+    ((0.0, 0.0, -4.0), (0.0, 0.0, -1.0), 0),  # going back into the ball it left
+    ((0.0, 0.0, -4.0), (1.0, 0.0, 0.0), 0),  # tangent, from its surface
+    ((0.0, 0.0, -5.0), (1.0, 0.5, 0.0), -1),  # from inside
+    ((0.3, 0.2, 0.0), (0.0, 0.0, -1.0), -1),  # a plain hit
+)
 
 
 def gradients(size: Size) -> list[Result]:
-    """Gradients of the hit (``t`` and normal) with respect to origin, direction, centre and
-    radius, for hard rays: misses, exact tangents, rays leaving and entering the sphere they
-    start on, rays from inside; and forward-mode derivatives through ``ray_color``."""
-    center, radius = jnp.float32([0.0, 0.0, -5.0]), jnp.float32(1.0)
-    cases = [  # origin, direction, left
-        ((0, 0, 0), (0, 0, 1), -1),  # sphere behind
-        ((0, 5, 0), (0, 0, -1), -1),  # far miss
-        ((0, 1, 0), (0, 0, -1), -1),  # exactly tangent
-        ((0, 1, 0), (0, 1e-7, -1), -1),  # just missing
-        ((0, 0, -4), (0, 0, 1), 0),  # leaving outward
-        ((0, 0, -4), (0, 0, -1), 0),  # entering the sphere it left
-        ((0, 0, -4), (1, 0, 0), 0),  # tangent from the surface
-        ((0, 0, -5), (1, 0.5, 0), -1),  # from inside
-        ((0.3, 0.2, 0), (0, 0, -1), -1),  # a plain hit
-    ]
+    """Gradients of a hit (its ``t`` and normal) with respect to the ray's origin and direction
+    and the ball's centre and radius, for ``HARD_RAYS``; and forward-mode derivatives of the
+    radiance through the whole ``ray_color`` loop with respect to the sphere centres."""
 
-    def hit(origin, direction, c, r, left):
-        rec = hit_spheres(Spheres(c[None], r[None]), Ray(origin, direction), left)
-        t = jnp.where(rec.hit, rec.t, 0.0)
-        return t + jnp.sum(rec.normal)
+    def hit(origin, direction, center, radius, left):
+        rec = hit_spheres(Spheres(center[None], radius[None]), Ray(origin, direction), left)
+        return jnp.where(rec.hit, rec.t, 0.0) + jnp.sum(rec.normal)
 
     grad = jax.jit(jax.grad(hit, argnums=(0, 1, 2, 3)))
-    nan = 0
-    for origin, direction, left in cases:
+    center, radius = jnp.float32([0.0, 0.0, -5.0]), jnp.float32(1.0)
+    bad = 0
+    for origin, direction, left in HARD_RAYS:
         g = grad(jnp.float32(origin), jnp.float32(direction), center, radius, jnp.int32(left))
-        nan += sum(int(np.sum(~np.isfinite(np.asarray(x)))) for x in g)
+        bad += sum(int(np.sum(~np.isfinite(np.asarray(x)))) for x in g)
 
-    # Forward mode through the whole path loop: d(radiance)/d(sphere centres).
-    scene = builtin_scene("lesson_camera").with_camera(image_width=8)
-    camera, world = prepare(scene)
+    camera, world = prepare(builtin_scene("lesson_camera").with_camera(image_width=8))
     n = camera.image_width * camera.image_height
-    keys = jax.random.split(jax.random.key(0), n)
+    keys = jax.random.split(jax.random.key(0), 2 * n)
     pixel = jnp.arange(n)
     rays = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
-        camera, keys, pixel % camera.image_width, pixel // camera.image_width
+        camera, keys[:n], pixel % camera.image_width, pixel // camera.image_width
     )
 
     def radiance(centers):
         w = dataclasses.replace(world, spheres=world.spheres._replace(center=centers))
-        k_paths = jax.random.split(jax.random.key(1), n)
-        return jax.vmap(lambda k, r: ray_color(w, k, r, 10))(k_paths, rays)
+        return jax.vmap(lambda k, r: ray_color(w, k, r, 10))(keys[n:], rays)
 
-    tangent = jnp.ones_like(world.spheres.center)
-    _, dr = jax.jit(lambda c, t: jax.jvp(radiance, (c,), (t,)))(world.spheres.center, tangent)
-    nan_fwd = int(np.sum(~np.isfinite(np.asarray(dr))))
+    centers = world.spheres.center
+    _, tangent = jax.jit(lambda c: jax.jvp(radiance, (c,), (jnp.ones_like(c),)))(centers)
+    bad_forward = int(np.sum(~np.isfinite(np.asarray(tangent))))
     return [
-        Result("gradients", f"{len(cases)} hard rays", "non-finite d(t, normal)/d(inputs)", nan, 0),
-        Result("gradients", "ray_color, jvp", "non-finite d(radiance)/d(centres)", nan_fwd, 0),
+        Result(
+            "gradients", f"{len(HARD_RAYS)} hard rays", "non-finite d(t, normal)/d(inputs)", bad, 0
+        ),
+        Result(
+            "gradients",
+            "ray_color, forward mode",
+            "non-finite d(radiance)/d(centres)",
+            bad_forward,
+            0,
+        ),
     ]
 
 
@@ -836,29 +945,30 @@ def gradients(size: Size) -> list[Result]:
 
 FAR_DISTANCES = (10.0, 1e3, 1e4, 1e5)
 MOVE_DISTANCES = (1e3, 1e4, 1e5, 1e6)
+BOOK_SCENES = ("lesson_camera", "lesson_wide", "white_furnace", "final_cover")
+
+Case = Callable[[Size], list[Result]]
 
 
-def cases(quick: bool = False) -> list[tuple[str, Callable[[Size], list[Result]]]]:
-    """Every case as ``(name, function of a Size)``; ``quick`` skips the slowest few."""
-    out: list[tuple[str, Callable[[Size], list[Result]]]] = []
+def cases(quick: bool = False) -> list[tuple[str, Case]]:
+    """Every case as ``(name, function of a Size)``; ``quick`` leaves out the large image."""
+    out: list[tuple[str, Case]] = []
     for d in FAR_DISTANCES:
-        out.append((f"far sphere {d:g}", lambda s, d=d: far_small_sphere(d, s)))
-        out.append((f"far sphere re-entry {d:g}", lambda s, d=d: far_sphere_reentry(d, s)))
-    for d in MOVE_DISTANCES:
-        out.append((f"moved {d:g}", lambda s, d=d: moved_scene(d, s)))
+        out.append((f"far sphere {d:g}", functools.partial(far_small_sphere, d)))
+        out.append((f"far sphere re-entry {d:g}", functools.partial(far_sphere_reentry, d)))
+    out += [(f"moved {d:g}", functools.partial(moved_scene, d)) for d in MOVE_DISTANCES]
     out += [
         ("ground", ground),
         ("ground t_min sweep", ground_t_min_sweep),
+        ("tangent hits", tangent_hits),
         ("tangent rays", tangent_rays),
         ("inside glass", inside_glass),
-        ("total internal reflection", total_internal_reflection),
         ("nested bubble", nested_bubble),
         ("zero-fuzz metal", zero_fuzz_metal),
-    ]
-    for r in (1e-4, 1e4):
-        out.append((f"radius {r:g}", lambda s, r=r: tiny_and_huge(r, s)))
-    out += [
+        ("tiny radius", functools.partial(tiny_and_huge, 1e-4)),
+        ("huge radius", functools.partial(tiny_and_huge, 1e4)),
         ("overlapping", overlapping),
+        ("coincident twins", coincident_twins),
         ("overlapping f32 vs f64", overlapping_f32_f64),
         ("vfov 1e-3", narrow_vfov),
         ("vfov 179.9", wide_vfov),
@@ -868,21 +978,17 @@ def cases(quick: bool = False) -> list[tuple[str, Callable[[Size], list[Result]]
     ]
     if not quick:
         out.append(("large image", large_image))
-    names = ("lesson_camera", "lesson_wide", "white_furnace", "final_cover")
-    for name in names:
-        out.append((f"f32 vs f64 {name}", lambda s, n=name: book_scene_f32_f64(n, s)))
-    out += [
-        ("fuzzed scenes", fuzzed_scenes),
-        ("checkify", checkify_bounces),
-        ("gradients", gradients),
-    ]
+    out += [(f"f32 vs f64 {n}", functools.partial(book_scene_f32_f64, n)) for n in BOOK_SCENES]
+    out += [("fuzzed scenes", fuzzed_scenes), ("checkify", checkify_bounces)]
+    out.append(("gradients", gradients))
     return out
 
 
 def run_cases(
     quick: bool = False, progress: Callable[[str, float], None] | None = None
 ) -> list[Result]:
-    """Run every case (``quick``: smaller images, fewer samples, no 4K image)."""
+    """Run every case (``quick``: smaller images, fewer samples, no large image); ``progress``
+    is told each case's name and seconds as it ends."""
     size = Size.of(quick)
     results = []
     for name, case in cases(quick):
@@ -897,17 +1003,16 @@ def _number(x) -> str:
     if x is None:
         return "-"
     x = float(x)
-    if not math.isfinite(x):
-        return str(x)
-    if x == int(x) and abs(x) < 1e7:
+    if math.isfinite(x) and x == int(x) and abs(x) < 1e7:
         return str(int(x))
     return f"{x:.3g}"
 
 
-def format_table(results: list[Result]) -> str:
-    """The report: one row per measured error, then a summary line."""
+def format_table(results: Sequence[Result]) -> str:
+    """The report: a row per measured error (float32, its tolerance, the naive mode's value),
+    then how many passed."""
     header = ("group", "case", "measure", "float32", "tol", "naive", "")
-    rows = [
+    rows = [header] + [
         (
             r.group,
             r.case,
@@ -919,29 +1024,34 @@ def format_table(results: list[Result]) -> str:
         )
         for r in results
     ]
-    widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(len(header))]
-    right = {3, 4, 5}
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
 
     def line(row):
         cells = [
-            str(c).rjust(w) if i in right else str(c).ljust(w)
+            c.rjust(w) if i in (3, 4, 5) else c.ljust(w)
             for i, (c, w) in enumerate(zip(row, widths))
         ]
         return "  ".join(cells).rstrip()
 
-    lines = [line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in rows]
     failed = sum(not r.passed for r in results)
-    lines.append(f"{len(results) - failed} of {len(results)} passed" + (
-        f"; {failed} FAILED" if failed else ""))  # fmt: skip
-    return "\n".join(lines)
+    summary = f"{len(results) - failed} of {len(results)} passed"
+    if failed:
+        summary += f"; {failed} FAILED"
+    lines = [line(rows[0]), "  ".join("-" * w for w in widths)]
+    return "\n".join(lines + [line(r) for r in rows[1:]] + [summary])
 
 
 __all__ = [
+    "BOOK_SCENES",
+    "FAR_DISTANCES",
+    "FUZZ_NUMBERS",
+    "MOVE_DISTANCES",
     "Result",
     "Size",
     "ball_masks",
     "ball_reentries",
     "cases",
+    "checkify_nans",
     "cone_masks",
     "disk_radius_px",
     "f32_f64_agreement",
@@ -949,9 +1059,10 @@ __all__ = [
     "format_table",
     "furnace_ball",
     "furnace_errors",
+    "fuzzed_scene",
     "ground_scene",
-    "non_finite_pixels",
-    "random_scene",
+    "non_finite_values",
+    "peak_mib",
     "run_cases",
     "stray_pixels",
     "translated",

@@ -28,18 +28,23 @@ class Path(NamedTuple):
     """A light path being traced backwards from the camera.
 
     ``ray``: the current segment; ``left``: the sphere it starts on (-1 for a camera ray);
-    ``throughput: [3]``: the product of attenuations so far; ``depth``: bounces left.
+    ``inside``: whether it travels inside that sphere; ``throughput: [3]``: the product of
+    attenuations so far; ``depth``: bounces left.
     """
 
     ray: Ray
     left: jax.Array
+    inside: jax.Array
     throughput: jax.Array
     depth: jax.Array
 
 
 def camera_path(ray: Ray, max_depth) -> Path:
     """A fresh path for a camera ray."""
-    return Path(ray, jnp.int32(-1), jnp.ones_like(ray.direction), jnp.asarray(max_depth, jnp.int32))
+    return Path(
+        ray, jnp.int32(-1), jnp.bool_(False), jnp.ones_like(ray.direction),
+        jnp.asarray(max_depth, jnp.int32),
+    )  # fmt: skip
 
 
 def bounce(world: World, key: jax.Array, path: Path) -> tuple[Path, jax.Array, jax.Array]:
@@ -49,13 +54,18 @@ def bounce(world: World, key: jax.Array, path: Path) -> tuple[Path, jax.Array, j
     miss, else 0); ``done`` is True when the path ended (missed, was absorbed, or ran out of
     depth). The caller must not bounce a path with ``depth <= 0``.
     """
-    rec = hit_spheres(world.spheres, path.ray, path.left, textbook=world.textbook)
+    inside = None if world.textbook else path.inside
+    rec = hit_spheres(world.spheres, path.ray, path.left, textbook=world.textbook, inside=inside)
     sky = path.throughput * sky_color(world.sky, path.ray.direction)
     out = scatter(key, world.materials, path.ray.direction, rec, world.kinds)
     depth = path.depth - 1
     done = ~rec.hit | ~out.scattered | (depth <= 0)
     radiance = jnp.where(rec.hit, jnp.zeros_like(sky), sky)
-    next_path = Path(Ray(rec.p, out.direction), rec.index, path.throughput * out.attenuation, depth)
+    # A ray stays on the side of the surface it came from unless it refracted through it.
+    inside_next = ~rec.front_face ^ out.refracted
+    next_path = Path(
+        Ray(rec.p, out.direction), rec.index, inside_next, path.throughput * out.attenuation, depth
+    )
     return next_path, radiance, done
 
 

@@ -57,14 +57,27 @@ def camera_from_settings(settings: CameraSettings) -> Camera:
         return jax.tree.map(lambda x: np.asarray(x, np.float64), camera)
 
 
+def distinct_spheres(scene: Scene) -> list:
+    """The scene's spheres without exact copies of an earlier one. A copy can never be the
+    nearest hit (ties go to the first), but a ray leaving one twin would test the other in full,
+    from a start point rounded off its surface: in float32, a grazing bounce then "hits" it."""
+    seen, out = set(), []
+    for s in scene.spheres:
+        if (s.center, s.radius) not in seen:
+            seen.add((s.center, s.radius))
+            out.append(s)
+    return out
+
+
 def _host_arrays(scene: Scene):
-    centers = np.array([s.center for s in scene.spheres], np.float64).reshape(-1, 3)
-    radii = np.array([s.radius for s in scene.spheres], np.float64)
-    kind = np.zeros(len(scene.spheres), np.int32)
-    albedo = np.zeros((len(scene.spheres), 3), np.float64)
-    fuzz = np.zeros(len(scene.spheres), np.float64)
-    ri = np.ones(len(scene.spheres), np.float64)
-    for n, s in enumerate(scene.spheres):
+    spheres = distinct_spheres(scene)
+    centers = np.array([s.center for s in spheres], np.float64).reshape(-1, 3)
+    radii = np.array([s.radius for s in spheres], np.float64)
+    kind = np.zeros(len(spheres), np.int32)
+    albedo = np.zeros((len(spheres), 3), np.float64)
+    fuzz = np.zeros(len(spheres), np.float64)
+    ri = np.ones(len(spheres), np.float64)
+    for n, s in enumerate(spheres):
         m = s.material
         if isinstance(m, Lambertian):
             kind[n], albedo[n] = LAMBERTIAN, m.albedo
@@ -159,4 +172,4 @@ def prepare(
     return kernel_camera, world
 
 
-__all__ = ["World", "camera_from_settings", "prepare"]
+__all__ = ["World", "camera_from_settings", "distinct_spheres", "prepare"]

@@ -228,11 +228,12 @@ def test_bad_precision_is_rejected(key):
 def test_memory_is_bounded_for_a_full_hd_image(tmp_path):
     # The state is the lanes in flight plus the image: 1080p stays far below 4 GB.
     code = (
-        "import resource, jax, raytrace as rt\n"
+        "import jax, raytrace as rt\n"
         "s = rt.builtin_scene('lesson_camera').with_camera(image_width=1920)\n"
         "img = rt.render(None, s, jax.random.key(0), 1, 2)\n"
         "assert img.shape == (1080, 1920, 3)\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        # VmHWM is this process's own peak (ru_maxrss can inherit the parent's over exec).
+        "print([l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')][0])\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     peak_kib = int(out.stdout.split()[-1])
@@ -297,7 +298,7 @@ def test_renderer_state_does_not_grow_with_samples_per_pixel():
     scene = rt.builtin_scene("lesson_camera").with_camera(image_width=64)
     camera, world = rt.prepare(scene)
     camera = jax.tree.map(lambda x: x[None], camera)
-    start, _, shard = render_module._kernels(1, 256, "threefry2x32")
+    start, _, _ = render_module._kernels(1, 256, "threefry2x32")
     key = jax.random.key_data(jax.random.key(0))[None]
 
     def state_bytes(spp):

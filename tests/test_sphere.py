@@ -73,9 +73,13 @@ def sphere_t_rays(spheres, o, d, left=-1):
     return np.asarray(_sphere_t_rays(spheres, Ray(f32(o), f32(d)), left), np.float64)
 
 
-def hit_rays(spheres, o, d, left=-1):
+def hit_rays(spheres, o, d, left=-1, inside=None):
     left = jnp.broadcast_to(jnp.asarray(left, jnp.int32), (len(o),))
-    return jax.tree.map(np.asarray, _hit_rays(spheres, Ray(f32(o), f32(d)), left))
+    if inside is None:
+        return jax.tree.map(np.asarray, _hit_rays(spheres, Ray(f32(o), f32(d)), left))
+    inside = jnp.broadcast_to(jnp.asarray(inside), (len(o),))
+    hit = jax.vmap(lambda r, k, i: hit_spheres(spheres, r, k, inside=i))
+    return jax.tree.map(np.asarray, hit(Ray(f32(o), f32(d)), left, inside))
 
 
 def random_scene(rng, n_spheres=8, n_rays=3000):
@@ -346,13 +350,15 @@ def test_grazing_lambertian_rays_off_the_ground_do_not_rehit_it():
     out = jax.vmap(scatter_lambertian, in_axes=(0, 0, None))(f32(s), recs, albedo)
     direction = np.asarray(out.direction, np.float64)
     up = np.sum(np_unit(direction) * n, -1)
-    assert np.all(up > 0) and np.median(up) < 0.01  # grazing indeed
-    again = hit_rays(spheres, p, direction, left=0)
+    # Grazing indeed; so grazing that float32 rounding tips a few of them below the surface,
+    # which is why the renderer tells the next test which side the ray is on (inside=False).
+    assert np.all(up > -1e-3) and np.median(up) < 0.01
+    again = hit_rays(spheres, p, direction, left=0, inside=False)
     assert not np.any(again.index == 0)
     # and random Lambertian bounces from the same points never re-hit the ground either
     samples = random_unit_vector(jax.random.key(3), (k,))
     out = jax.vmap(scatter_lambertian, in_axes=(0, 0, None))(samples, recs, albedo)
-    again = hit_rays(spheres, p, np.asarray(out.direction, np.float64), left=0)
+    again = hit_rays(spheres, p, np.asarray(out.direction, np.float64), left=0, inside=False)
     assert not np.any(again.index == 0)
 
 
