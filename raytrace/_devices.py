@@ -15,7 +15,12 @@ import jax
 
 def use_all_cpu_cores() -> None:
     wanted = os.environ.get("RAYTRACE_CPU_DEVICES")
-    count = int(wanted) if wanted else min(len(os.sched_getaffinity(0)), 8)
+    if wanted:
+        count = int(wanted)
+    elif hasattr(os, "sched_getaffinity"):  # the cores this process may run on (Linux)
+        count = min(len(os.sched_getaffinity(0)), 8)
+    else:
+        count = min(os.cpu_count() or 1, 8)
     if count <= 1 or jax.config.jax_num_cpu_devices not in (-1, 1):
         return  # nothing to do, or the user chose already
     try:
