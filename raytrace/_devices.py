@@ -16,6 +16,8 @@ import jax
 def use_all_cpu_cores() -> None:
     wanted = os.environ.get("RAYTRACE_CPU_DEVICES")
     if wanted:
+        if not wanted.strip().isdigit() or int(wanted) < 1:
+            raise ValueError(f"RAYTRACE_CPU_DEVICES must be a whole number >= 1, got {wanted!r}")
         count = int(wanted)
     elif hasattr(os, "sched_getaffinity"):  # the cores this process may run on (Linux)
         count = min(len(os.sched_getaffinity(0)), 8)
