@@ -516,3 +516,35 @@ def test_batched_lookfrom_gives_the_individual_cameras():
         one = initialize(image_width=16, image_height=9, lookfrom=lf, lookat=(0.0, 0.0, -5.0))
         for x, y in zip(jax.tree.leaves(batch), jax.tree.leaves(one), strict=True):
             np.testing.assert_allclose(np.asarray(x)[n], np.asarray(y), rtol=1e-6, atol=1e-6)
+
+
+def test_get_ray_samples_are_uniform_over_the_pixel_and_the_lens(key):
+    # The jitter is the book's sample_square: uniform in [-0.5, 0.5)^2 around the pixel centre;
+    # the lens point is uniform in the defocus disk. Chi-square, with the helpers of
+    # test_sampling (p = 1e-4 thresholds).
+    from test_sampling import assert_uniform_2d
+
+    focus_dist, angle = 4.0, 8.0
+    camera = initialize(
+        image_width=40,
+        image_height=30,
+        vfov=45.0,
+        lookfrom=(0.5, 1.0, 2.0),
+        lookat=(0.0, 0.0, -1.0),
+        focus_dist=focus_dist,
+        defocus_angle=angle,
+    )
+    cam = cam64(camera)
+    origin, direction = _rays(camera, key, 7, 3, 40_000)
+    a, b = _focus_plane_coords(cam, origin, direction, 7, 3, focus_dist)
+    assert_uniform_2d(a, b, (-0.5, 0.5), (-0.5, 0.5))
+    radius = focus_dist * math.tan(math.radians(angle / 2))
+    rel = origin - cam["center"]
+    x, y = rel @ cam["u"] / radius, rel @ cam["v"] / radius
+    # uniform in the disk: r^2 and the angle are uniform
+    assert_uniform_2d(
+        np.minimum(x**2 + y**2, 1 - 1e-9),
+        (np.arctan2(y, x) + np.pi) % (2 * np.pi),
+        (0, 1),
+        (0, 2 * np.pi),
+    )
