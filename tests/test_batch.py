@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cli_checks import assert_usage_error
 from PIL import Image
 
 import raytrace as rt
@@ -363,13 +364,7 @@ def test_batch_bad_input_is_one_line_exit_2_and_writes_nothing(argv, names, run_
         argv = argv(run_dir.parent)
     inputs = sorted((run_dir.parent / "in").iterdir())
     status, out, err = _run(capsys, argv)
-    assert status == 2, err
-    assert out == ""
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("raytrace: error: "), err
-    assert names in lines[0]
-    assert "Traceback" not in err
+    assert_usage_error(status, out, err, names)
     assert list(run_dir.iterdir()) == []
     assert sorted((run_dir.parent / "in").iterdir()) == inputs
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
+from cli_checks import assert_usage_error
 
 from raytrace import cli
 from raytrace.scene import builtin_scene, save_scene, scene_to_dict
@@ -123,13 +124,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(argv, names, run_dir, c
     if callable(argv):
         argv = argv(run_dir.parent)
     status, out, err = _run(capsys, argv)
-    assert status == 2, err
-    assert out == ""
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("raytrace: error: "), err
-    assert names in lines[0]
-    assert "Traceback" not in err
+    assert_usage_error(status, out, err, names)
     assert list(run_dir.iterdir()) == []
 
 
