@@ -41,6 +41,7 @@ from .scene import (
     SceneError,
     _camera_from_dict,
     _suggest,
+    read_json_file,
     scene_to_dict,
     write_atomic,
 )
@@ -107,20 +108,8 @@ def _read_list(source) -> tuple[list, str]:
     """The decoded list and the prefix its errors carry (the file name, for a file)."""
     if not isinstance(source, (str, os.PathLike)):
         return source, ""
-    path = Path(source)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SceneError(f"{path}: no such cameras file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise SceneError(f"{path}: cannot read cameras file ({err})") from None
-    try:
-        obj = json.loads(text)  # NaN and Infinity read as floats: the key checks name them
-    except json.JSONDecodeError as err:
-        raise SceneError(
-            f"{path}: malformed JSON at line {err.lineno} column {err.colno}: {err.msg}"
-        ) from None
-    return obj, f"{path}: "
+    obj = read_json_file(source, "cameras")
+    return obj, f"{Path(source)}: "
 
 
 def _entry_settings(entry: Any, name: str, base_doc: dict, base: CameraSettings):

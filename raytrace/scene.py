@@ -388,27 +388,36 @@ def scene_to_dict(scene: Scene) -> dict:
 # --- files ----------------------------------------------------------------------------------
 
 
-def load_scene(path: str | os.PathLike) -> Scene:
-    """Read a scene file; ``SceneError`` for a missing, unreadable or invalid one."""
+def read_json_file(path: str | os.PathLike, what: str = "scene"):
+    """The decoded JSON of a file; ``SceneError`` naming the file for a missing, unreadable or
+    malformed one. NaN and Infinity are read as floats, so that the check of each key names
+    the bad one."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise SceneError(f"{path}: no such scene file") from None
+        raise SceneError(f"{path}: no such {what} file") from None
     except (OSError, UnicodeDecodeError) as err:
-        raise SceneError(f"{path}: cannot read scene file ({err})") from None
-    return scene_from_json(text, source=str(path))
+        raise SceneError(f"{path}: cannot read {what} file ({err})") from None
+    return _decode(text, str(path))
 
 
-def scene_from_json(text: str, source: str = "<scene>") -> Scene:
+def _decode(text: str, source: str):
     try:
-        # NaN and Infinity are read as floats so that the check of each key names the bad one.
-        obj = json.loads(text)
+        return json.loads(text)
     except json.JSONDecodeError as err:
         raise SceneError(
             f"{source}: malformed JSON at line {err.lineno} column {err.colno}: {err.msg}"
         ) from None
-    return scene_from_dict(obj)
+
+
+def load_scene(path: str | os.PathLike) -> Scene:
+    """Read a scene file; ``SceneError`` for a missing, unreadable or invalid one."""
+    return scene_from_dict(read_json_file(path, "scene"))
+
+
+def scene_from_json(text: str, source: str = "<scene>") -> Scene:
+    return scene_from_dict(_decode(text, source))
 
 
 def save_scene(scene: Scene, path: str | os.PathLike) -> None:
@@ -549,6 +558,7 @@ __all__ = [
     "lesson_camera_scene",
     "lesson_wide_scene",
     "load_scene",
+    "read_json_file",
     "save_scene",
     "scene_from_dict",
     "scene_from_json",

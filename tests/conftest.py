@@ -29,3 +29,14 @@ except ImportError:  # pragma: no cover - hypothesis is in the test extra
 @pytest.fixture
 def key():
     return jax.random.key(20261213)
+
+
+@pytest.fixture
+def run_dir(tmp_path, monkeypatch):
+    """An empty working folder for a CLI run (the test fails if anything is left in it); inputs
+    such as scene or cameras files live beside it, in ``tmp_path / "in"``."""
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (tmp_path / "in").mkdir()
+    monkeypatch.chdir(folder)
+    return folder

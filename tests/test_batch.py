@@ -252,16 +252,6 @@ def test_write_frames_all_or_nothing(tmp_path, monkeypatch):
 # --- the command line -----------------------------------------------------------------------
 
 
-@pytest.fixture
-def run_dir(tmp_path, monkeypatch):
-    """An empty working folder; inputs (cameras files) live beside it, in ``tmp_path / "in"``."""
-    folder = tmp_path / "run"
-    folder.mkdir()
-    (tmp_path / "in").mkdir()
-    monkeypatch.chdir(folder)
-    return folder
-
-
 def _cameras_file(tmp_path: Path, entries, name="cams.json") -> str:
     path = tmp_path / "in" / name
     path.write_text(entries if isinstance(entries, str) else json.dumps(entries))

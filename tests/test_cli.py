@@ -18,16 +18,6 @@ from raytrace.scene import builtin_scene, save_scene, scene_to_dict
 TINY = ["--width", "16", "--spp", "2", "--max-depth", "3"]  # lesson_camera: 16x9
 
 
-@pytest.fixture
-def run_dir(tmp_path, monkeypatch):
-    """An empty working folder; inputs (scene files) live beside it, in ``tmp_path / "in"``."""
-    folder = tmp_path / "run"
-    folder.mkdir()
-    (tmp_path / "in").mkdir()
-    monkeypatch.chdir(folder)
-    return folder
-
-
 def _scene_file(tmp_path: Path, text: str | bytes, name="scene.json") -> str:
     path = tmp_path / "in" / name
     if isinstance(text, bytes):
