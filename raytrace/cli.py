@@ -15,6 +15,7 @@ import os
 import re
 import resource
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -24,10 +25,18 @@ from .batch import cameras_from_json, orbit_cameras, render_batch_with_stats, wr
 from .cache import enable_compilation_cache
 from .image import save_linear, save_png
 from .render import Progress, render_with_stats
-from .scene import BUILTIN_SCENES, DEFAULT_SCENE, Scene, SceneError, builtin_scene, load_scene
+from .scene import (
+    BUILTIN_SCENES,
+    DEFAULT_SCENE,
+    Scene,
+    SceneError,
+    builtin_scene,
+    load_scene,
+    write_atomic,
+)
 
-COMMANDS = ("render", "batch", "bench", "stress")
-RESERVED = ("grade",)  # names kept for commands still to come
+COMMANDS = ("render", "batch", "bench", "stress", "grade", "exercises")
+RESERVED: tuple[str, ...] = ()  # names kept for commands still to come
 PRECISIONS = ("float32", "float64")
 
 # Camera flags and the scene keys (``camera.<key>``) they set.
@@ -117,7 +126,53 @@ def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     _add_batch_parser(commands)
     _add_bench_parser(commands)
     _add_stress_parser(commands)
+    _add_grade_parser(commands)
+    _add_exercises_parser(commands)
     return parser, render
+
+
+def _add_grade_parser(commands) -> argparse.ArgumentParser:
+    grade = commands.add_parser(
+        "grade",
+        allow_abbrev=False,
+        help="grade exercise notebooks: scores, hints and feedback per student, a class summary",
+        description="Run each submission (a notebook, or every notebook in a folder) in its own "
+        "Jupyter kernel with a time and memory limit, score every question with the same checks "
+        "as the notebook's check cells, and write OUT/feedback/NAME.txt per student and "
+        "OUT/summary.csv and OUT/summary.json for the class. A notebook that fails, hangs or "
+        "misbehaves loses the points of what it broke and never stops the batch.",
+    )
+    grade.add_argument("submissions", nargs="+", metavar="SUBMISSION", help="notebooks or folders")
+    grade.add_argument("--json", metavar="FILE", help="also write the class summary JSON here")
+    grade.add_argument("--csv", metavar="FILE", help="also write the class summary CSV here")
+    grade.add_argument("--out", metavar="DIR", default="grades", help="output folder (grades)")
+    grade.add_argument(
+        "--timeout", metavar="SECONDS", default="60", help="time limit of each cell and check (60)"
+    )
+    grade.add_argument(
+        "--memory", metavar="MB", default="3072", help="memory limit of each kernel (3072 MB)"
+    )
+    grade.add_argument("--jobs", metavar="N", default="2", help="notebooks graded at once (2)")
+    grade.add_argument(
+        "--exercise", metavar="NAME", help="the exercise, for notebooks that do not say (01..06)"
+    )
+    return grade
+
+
+def _add_exercises_parser(commands) -> argparse.ArgumentParser:
+    ex = commands.add_parser(
+        "exercises",
+        allow_abbrev=False,
+        help="build the student notebooks from exercises/source (solutions removed)",
+        description="Build exercises/NN-name.ipynb from each exercises/source/NN-name.py: the "
+        "solutions replaced by `raise NotImplementedError()`, outputs cleared. --check only "
+        "reports stale notebooks (exit status 1); --solutions DIR also writes the solved ones.",
+    )
+    ex.add_argument("--source", metavar="DIR", default="exercises/source", help="sources")
+    ex.add_argument("--out", metavar="DIR", default="exercises", help="student notebooks")
+    ex.add_argument("--solutions", metavar="DIR", help="also write the solution notebooks here")
+    ex.add_argument("--check", action="store_true", help="only check that they are up to date")
+    return ex
 
 
 def _add_bench_parser(commands) -> argparse.ArgumentParser:
@@ -560,6 +615,83 @@ def _stress(args: argparse.Namespace) -> int:
     return 0 if all(r.passed for r in results) else 1
 
 
+def _grade(args: argparse.Namespace) -> int:
+    from .grading import grader, registry
+
+    timeout = _number("--timeout", args.timeout)
+    if not timeout > 0:
+        raise UsageError(f"--timeout: expected a number of seconds > 0, got {args.timeout!r}")
+    memory = _whole("--memory", args.memory)
+    if memory < 256:
+        raise UsageError(f"--memory: expected at least 256 (MB), got {args.memory!r}")
+    jobs = _whole("--jobs", args.jobs)
+    if jobs < 1:
+        raise UsageError(f"--jobs: expected a whole number >= 1, got {args.jobs!r}")
+    exercise = None
+    if args.exercise:
+        try:
+            exercise = registry.exercise(args.exercise)[0].exercise
+        except KeyError as err:
+            raise UsageError(f"--exercise: {err.args[0]}") from None
+    for name in args.submissions:
+        if not Path(name).exists():
+            raise UsageError(f"{name!r}: no such notebook or folder")
+    paths = grader.find_notebooks(args.submissions)
+    if not paths:
+        raise UsageError(f"no notebooks (*.ipynb) in {', '.join(args.submissions)}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} is not a folder")
+    for flag, value in (("--json", args.json), ("--csv", args.csv)):
+        if value:
+            _check_output(flag, Path(value))
+
+    def progress(done: int, total: int, sub) -> None:
+        print(f"grade: [{done}/{total}] {sub.path} {sub.score}/{sub.max_score} ({sub.seconds:.1f} s)",
+              file=sys.stderr, flush=True)  # fmt: skip
+
+    t0 = time.perf_counter()
+    subs = grader.grade_all(
+        paths, exercise=exercise, timeout=timeout, memory_mb=int(memory), jobs=int(jobs),
+        progress=progress,
+    )  # fmt: skip
+    written = grader.write_reports(
+        subs, out, Path(args.json) if args.json else None, Path(args.csv) if args.csv else None
+    )
+    print(grader.class_table(subs))
+    print(f"graded {len(subs)} in {time.perf_counter() - t0:.1f} s; wrote "
+          f"{written['feedback']}/, {written['csv']}, {written['json']}")  # fmt: skip
+    return 0
+
+
+def _exercises(args: argparse.Namespace) -> int:
+    from .grading import notebooks
+
+    try:
+        built = notebooks.build(Path(args.source), Path(args.out))
+        stale = notebooks.stale(Path(args.source), Path(args.out))
+        if args.check:
+            for path in stale:
+                print(f"stale: {path} (run: raytrace exercises)")
+            return 1 if stale else 0
+        if not Path(args.out).is_dir():
+            raise UsageError(f"--out: folder {args.out!r} does not exist")
+        for path, text in built.items():
+            if path in stale:
+                write_atomic(path, text.encode())
+                print(f"wrote {path}")
+        if args.solutions:
+            folder = Path(args.solutions)
+            folder.mkdir(parents=True, exist_ok=True)
+            for path, text in notebooks.build(Path(args.source), folder, solution=True).items():
+                write_atomic(path, text.encode())
+                print(f"wrote {path}")
+    except notebooks.SourceError as err:
+        raise UsageError(str(err)) from None
+    print(f"{len(built)} student notebooks up to date in {args.out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -574,6 +706,10 @@ def main(argv: list[str] | None = None) -> int:
             return _bench(args)
         if args.command == "stress":
             return _stress(args)
+        if args.command == "grade":
+            return _grade(args)
+        if args.command == "exercises":
+            return _exercises(args)
         return _render(args)
     except UsageError as err:
         print(f"raytrace: error: {err}", file=sys.stderr)

@@ -61,7 +61,9 @@ BAD = [
     # built-in scenes and commands
     (["render", "lesson_camra"], "did you mean 'lesson_camera'?"),
     (["rendr"], "did you mean render?"),
-    (["grade"], "grade"),
+    (["grade"], "SUBMISSION"),
+    (["grade", "nowhere.ipynb"], "nowhere.ipynb"),
+    (["grade", ".", "--timeout", "0"], "--timeout"),
     (["bench", "--quik"], "did you mean --quick?"),
     (["bench", "--quick", "--smoke"], "--smoke"),
     ([], "missing command"),

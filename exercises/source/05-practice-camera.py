@@ -1,0 +1,97 @@
+# %% [markdown]
+# # Exercise 5: practice with the camera
+#
+# Time to fly the camera. The lesson's scene has three balls on a yellow-green ground, each of
+# radius 0.5: a **blue** one at `(0, 0, -1.2)`, a **glass** one at `(-1, 0, -1)` and a **metal**
+# one at `(1, 0, -1)`. Each task below is a function returning camera settings,
+#
+#     dict(lookfrom=(x, y, z), lookat=(x, y, z), vup=(x, y, z), vfov=degrees)
+#
+# (`vup` defaults to `(0, 1, 0)` and `vfov` to 90, as in the book). The image is 400 x 225. The
+# checks project the scene's points through your camera and measure the goal, so any camera that
+# reaches it passes. Look at each picture, adjust, run the check again.
+
+# %%
+import math
+
+from raytrace.grading import check, score
+from raytrace.grading.pictures import show_practice
+
+# %% [markdown]
+# ## 1. The glass ball in the middle
+#
+# Put the glass ball's centre in the centre of the image (within one pixel), from anywhere
+# outside the balls and above the ground.
+
+
+# %%
+def centre_the_glass_ball():
+    ### BEGIN SOLUTION
+    return dict(lookfrom=(-2.0, 1.0, 2.0), lookat=(-1.0, 0.0, -1.0), vfov=30.0)
+    ### END SOLUTION
+
+
+# %%
+check("centre_the_glass_ball", centre_the_glass_ball)
+show_practice(centre_the_glass_ball)
+
+# %% [markdown]
+# ## 2. All three balls
+#
+# Frame all three balls: each entirely inside the image, and together filling at least half of
+# its width or height.
+
+
+# %%
+def frame_all_three_balls():
+    ### BEGIN SOLUTION
+    return dict(lookfrom=(0.0, 2.0, 3.0), lookat=(0.0, 0.0, -1.0), vfov=35.0)
+    ### END SOLUTION
+
+
+# %%
+check("frame_all_three_balls", frame_all_three_balls)
+show_practice(frame_all_three_balls)
+
+# %% [markdown]
+# ## 3. Zoom on the metal ball
+#
+# Make the metal ball fill 80% of the image height (within 3%), entirely in the picture. Zoom
+# with `vfov` or walk closer. (You can compute it: a ball of radius `r` at distance `d`, centred
+# in view, spans an angle of `2 * asin(r / d)`.)
+
+
+# %%
+def metal_ball_fills_80_percent():
+    ### BEGIN SOLUTION
+    lookfrom, lookat = (1.0, 1.0, 2.0), (1.0, 0.0, -1.0)
+    d = math.dist(lookfrom, lookat)
+    half_height = math.tan(math.asin(0.5 / d)) / 0.8
+    return dict(lookfrom=lookfrom, lookat=lookat, vfov=2 * math.degrees(math.atan(half_height)))
+    ### END SOLUTION
+
+
+# %%
+check("metal_ball_fills_80_percent", metal_ball_fills_80_percent)
+show_practice(metal_ball_fills_80_percent)
+
+# %% [markdown]
+# ## 4. Upside down
+#
+# Turn the picture upside down without moving the camera under the ground: the blue ball in
+# view, the world's up pointing down the picture. Only `vup` needs to change.
+
+
+# %%
+def upside_down():
+    ### BEGIN SOLUTION
+    return dict(lookfrom=(-2.0, 2.0, 1.0), lookat=(0.0, 0.0, -1.0), vup=(0.0, -1.0, 0.0), vfov=60.0)
+    ### END SOLUTION
+
+
+# %%
+check("upside_down", upside_down)
+show_practice(upside_down)
+
+# %%
+score("05-practice-camera", globals())

@@ -1,0 +1,79 @@
+# %% [markdown]
+# # Exercise 6: defocus blur
+#
+# A real lens gathers light over an aperture, so only one plane, at `focus_dist`, is sharp. The
+# book models it with a thin lens: rays start at random points of a **defocus disk** around the
+# camera centre, perpendicular to the view, and every ray of one pixel sample passes through the
+# same point of the focus plane. The disk's size is given by `defocus_angle`, the angle of the
+# cone from the disk to a point on the focus plane:
+#
+#     defocus_radius = focus_dist * tan(radians(defocus_angle) / 2)
+#
+# The library's camera (`raytrace.initialize(..., defocus_angle=10, focus_dist=3.4)`) already has
+# `defocus_disk_u` and `defocus_disk_v`; here you compute them, then shoot rays from the disk.
+
+# %%
+import jax
+import jax.numpy as jnp
+
+import raytrace as rt
+from raytrace.grading import check, score
+from raytrace.grading.pictures import show_defocus
+
+# %% [markdown]
+# ## The disk
+#
+# Return `(defocus_disk_u, defocus_disk_v)`: the disk's radius times `u` and times `v`.
+
+
+# %%
+def defocus_disk(u, v, focus_dist, defocus_angle):
+    """The defocus disk's horizontal and vertical radius vectors."""
+    ### BEGIN SOLUTION
+    defocus_radius = focus_dist * jnp.tan(jnp.deg2rad(defocus_angle) / 2)
+    return defocus_radius * u, defocus_radius * v
+    ### END SOLUTION
+
+
+# %%
+check("defocus_disk", defocus_disk)
+
+# %% [markdown]
+# ## Rays from the disk
+#
+# Return the ray for pixel `(i, j)`: pick the pixel sample as in exercise 4, pick a point `p`
+# uniformly in the unit disk (`rt.sampling.random_in_unit_disk(key)`, or your own), start the ray
+# at `center + p[0] * defocus_disk_u + p[1] * defocus_disk_v`, and aim it at the pixel sample.
+# Use separate keys for the two draws.
+
+
+# %%
+def defocus_ray(camera, key, i, j):
+    """A ray from a random point of the defocus disk through a random point of pixel (i, j)."""
+    ### BEGIN SOLUTION
+    key_pixel, key_lens = jax.random.split(key)
+    offset = jax.random.uniform(key_pixel, (2,), minval=-0.5, maxval=0.5)
+    pixel_sample = (
+        camera.pixel00_loc
+        + (i + offset[0]) * camera.pixel_delta_u
+        + (j + offset[1]) * camera.pixel_delta_v
+    )
+    p = rt.sampling.random_in_unit_disk(key_lens)
+    ray_origin = camera.center + p[0] * camera.defocus_disk_u + p[1] * camera.defocus_disk_v
+    return rt.Ray(ray_origin, pixel_sample - ray_origin)
+    ### END SOLUTION
+
+
+# %%
+check("defocus_ray", defocus_ray)
+
+# %% [markdown]
+# ## Your picture
+#
+# `defocus_angle = 10`, `focus_dist = 3.4`: the blue ball, 3.4 away, stays sharp; the rest blurs.
+
+# %%
+show_defocus(defocus_disk, defocus_ray)
+
+# %%
+score("06-defocus-blur", globals())

@@ -1,0 +1,81 @@
+"""Graded exercises: the check cells of the notebooks and the instructor's batch grader.
+
+In a notebook, after the cell that defines ``camera_basis``::
+
+    from raytrace.grading import check
+    check("camera_basis", camera_basis)
+
+prints every check, passed or failed, the points, and a hint when the answer behaves like a known
+mistake. ``raytrace grade`` runs the same checks (``run_question``) on a whole folder of
+submissions, so a student's notebook and the instructor's table show the same score.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+from .core import Check, Failure, Mistake, Question, QuestionResult, run_question
+from .registry import EXERCISES, QUESTIONS, exercise, question
+
+GRADING_ENV = "RAYTRACE_GRADING"  # set by the grader's kernels: no pictures, only scores
+SECONDS_ENV = "RAYTRACE_CHECK_SECONDS"
+
+
+def grading() -> bool:
+    """True inside the batch grader's kernel."""
+    return os.environ.get(GRADING_ENV) == "1"
+
+
+def _seconds() -> float:
+    return float(os.environ.get(SECONDS_ENV, "60"))
+
+
+def check(name: str, answer: Any) -> None:
+    """Run question ``name``'s checks on ``answer`` and print the feedback (the check cell).
+    Prints rather than returns, so the feedback shows wherever the call sits in its cell."""
+    result = run_question(question(name), answer, seconds_per_check=_seconds())
+    if not grading():
+        print(result.feedback())
+
+
+def score(exercise_name: str, namespace: dict) -> None:
+    """Print the exercise's score so far (every question, as the grader will count it)."""
+    results = [
+        run_question(q, namespace.get(q.name), seconds_per_check=_seconds())
+        for q in exercise(exercise_name)
+    ]
+    total, best = sum(r.points for r in results), sum(r.max_points for r in results)
+    if not grading():
+        for r in results:
+            print(f"  {r.points:>2} / {r.max_points:<2}  {r.title} ({r.question})")
+        print(f"Total: {total} / {best} points")
+
+
+def report(exercise_name: str, namespace: dict, marker: str) -> None:
+    """Score every question of an exercise from a notebook's namespace and print the result as
+    one JSON line after ``marker`` (the grader's last cell; the marker is a secret per run)."""
+    results = [
+        run_question(q, namespace.get(q.name), seconds_per_check=_seconds()).to_dict()
+        for q in exercise(exercise_name)
+    ]
+    print(marker + json.dumps(results), flush=True)
+
+
+__all__ = [
+    "EXERCISES",
+    "QUESTIONS",
+    "Check",
+    "Failure",
+    "Mistake",
+    "Question",
+    "QuestionResult",
+    "check",
+    "exercise",
+    "grading",
+    "question",
+    "report",
+    "run_question",
+    "score",
+]

@@ -1,0 +1,251 @@
+"""The grading model: a question is a list of checks, each worth points, plus known mistakes.
+
+A :class:`Check` runs the student's function on chosen inputs and raises :class:`Failure` (or any
+exception) when the answer is wrong. A :class:`Mistake` recognises one named wrong answer by its
+behaviour (what the function returns, never how its code reads) and carries the hint to show.
+``run_question`` is the one place a score is computed: the check cell in the notebook and the
+batch grader both call it, so they always agree.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from typing import Any
+
+MESSAGE_LIMIT = 300  # characters of an error message shown to a student
+_MEMO: dict = {}  # answers computed once per run_question (see memo)
+
+
+class Failure(AssertionError):
+    """A check failed; the message says what was expected and what came back."""
+
+
+class TimeLimit(Exception):
+    """A check ran longer than its time limit."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Check:
+    """One graded test: ``run(answer)`` returns normally when it passes."""
+
+    name: str
+    points: int
+    run: Callable[[Any], None]
+    hidden: bool = False  # hidden checks are scored, but their name and message are never shown
+
+
+@dataclasses.dataclass(frozen=True)
+class Mistake:
+    """A known wrong answer: ``matches(answer)`` is True when the answer behaves like it."""
+
+    name: str
+    hint: str
+    matches: Callable[[Any], bool]
+
+
+@dataclasses.dataclass(frozen=True)
+class Question:
+    """What the student writes (``name``: a function in the notebook) and how it is graded."""
+
+    exercise: str
+    name: str
+    title: str
+    checks: tuple[Check, ...]
+    mistakes: tuple[Mistake, ...] = ()
+
+    @property
+    def max_points(self) -> int:
+        return sum(c.points for c in self.checks)
+
+
+@dataclasses.dataclass(frozen=True)
+class CheckResult:
+    name: str
+    points: int
+    max_points: int
+    message: str = ""
+    hidden: bool = False
+
+    @property
+    def passed(self) -> bool:
+        return self.points == self.max_points
+
+
+@dataclasses.dataclass(frozen=True)
+class QuestionResult:
+    exercise: str
+    question: str
+    title: str
+    checks: tuple[CheckResult, ...]
+    hints: tuple[str, ...] = ()
+    mistakes: tuple[str, ...] = ()  # the names of the recognised mistakes
+    note: str = ""  # e.g. "camera_basis is not defined"
+
+    @property
+    def points(self) -> int:
+        return sum(c.points for c in self.checks)
+
+    @property
+    def max_points(self) -> int:
+        return sum(c.max_points for c in self.checks)
+
+    def to_dict(self) -> dict:
+        """What the grader's JSON holds: public checks in full, hidden ones as a count only."""
+        hidden = [c for c in self.checks if c.hidden]
+        return {
+            "question": self.question,
+            "title": self.title,
+            "points": self.points,
+            "max_points": self.max_points,
+            "hints": list(self.hints),
+            "mistakes": list(self.mistakes),
+            "note": self.note,
+            "checks": [
+                {
+                    "name": c.name,
+                    "points": c.points,
+                    "max_points": c.max_points,
+                    "message": c.message,
+                }
+                for c in self.checks
+                if not c.hidden
+            ],
+            "hidden_checks": {
+                "passed": sum(c.passed for c in hidden),
+                "total": len(hidden),
+                "points": sum(c.points for c in hidden),
+                "max_points": sum(c.max_points for c in hidden),
+            },
+        }
+
+    def feedback(self) -> str:
+        """The text a student reads under the check cell."""
+        lines = [f"{self.title} ({self.question}): {self.points} / {self.max_points} points"]
+        if self.note:
+            lines.append(f"  {self.note}")
+        for c in self.checks:
+            if c.hidden:
+                continue
+            mark = "PASS" if c.passed else "FAIL"
+            lines.append(f"  [{mark}] {c.name} ({c.points}/{c.max_points})")
+            if c.message and not c.passed:
+                lines.append(f"         {c.message}")
+        hidden = [c for c in self.checks if c.hidden]
+        if hidden:
+            passed = sum(c.passed for c in hidden)
+            lines.append(
+                f"  [{'PASS' if passed == len(hidden) else 'FAIL'}] hidden checks: {passed} of "
+                f"{len(hidden)} passed ({sum(c.points for c in hidden)}/"
+                f"{sum(c.max_points for c in hidden)})"
+            )
+        for hint in self.hints:
+            lines.append(f"  Hint: {hint}")
+        if self.points == self.max_points:
+            lines.append("  All checks pass.")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.feedback()
+
+
+def short(message: str, limit: int = MESSAGE_LIMIT) -> str:
+    """One line of at most ``limit`` characters: a student's huge repr never floods feedback."""
+    message = " ".join(str(message).split())
+    return message if len(message) <= limit else message[: limit - 3] + "..."
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`TimeLimit` in the block after ``seconds`` (main thread, POSIX only;
+    elsewhere the grader's per-cell limit still applies)."""
+    usable = (
+        seconds
+        and hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+    )
+    if not usable:
+        yield
+        return
+
+    def on_alarm(signum, frame):
+        raise TimeLimit(f"gave up after {seconds:g} s: does the function loop forever?")
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def memo(key: tuple, compute: Callable[[], Any]) -> Any:
+    """``compute()`` once per question run: several checks read the same batch of rays. The memo
+    is emptied before each question, so a student's redefined helper is always seen."""
+    if key not in _MEMO:
+        _MEMO[key] = compute()
+    return _MEMO[key]
+
+
+def _error_message(err: BaseException) -> str:
+    if type(err).__name__ == "KeyReuseError":
+        return (
+            "a PRNG key was consumed twice (jax_debug_key_reuse caught it): split the key, "
+            "one for each random draw"
+        )
+    if isinstance(err, NotImplementedError):
+        return "not implemented yet (the function still raises NotImplementedError)"
+    if isinstance(err, Failure):
+        return short(str(err))
+    return short(f"{type(err).__name__}: {err}")
+
+
+def run_question(question: Question, answer: Any, *, seconds_per_check: float = 60.0):
+    """Score ``answer`` (the student's function, or None when it is missing) on ``question``."""
+    if answer is None or not callable(answer):
+        note = (
+            f"{question.name} is not defined: run the cell that defines it"
+            if answer is None
+            else f"{question.name} should be a function, got {short(repr(answer), 80)}"
+        )
+        checks = tuple(
+            CheckResult(c.name, 0, c.points, "not run", c.hidden) for c in question.checks
+        )
+        return QuestionResult(question.exercise, question.name, question.title, checks, note=note)
+
+    _MEMO.clear()
+    results = []
+    for check in question.checks:
+        try:
+            with time_limit(seconds_per_check):
+                check.run(answer)
+        except Exception as err:  # noqa: BLE001 - any failure of student code is a failed check
+            results.append(
+                CheckResult(check.name, 0, check.points, _error_message(err), check.hidden)
+            )
+        else:
+            results.append(CheckResult(check.name, check.points, check.points, "", check.hidden))
+
+    hints, names = [], []
+    if any(not r.passed for r in results):
+        for mistake in question.mistakes:
+            try:
+                with time_limit(seconds_per_check):
+                    matched = bool(mistake.matches(answer))
+            except Exception:  # noqa: BLE001 - a mistake that cannot be tested did not match
+                matched = False
+            if matched:
+                hints.append(mistake.hint)
+                names.append(mistake.name)
+    _MEMO.clear()
+    note = ""
+    if all(r.message.startswith("not implemented") for r in results):
+        note = f"{question.name} is not written yet: replace `raise NotImplementedError()`"
+    return QuestionResult(
+        question.exercise, question.name, question.title, tuple(results), tuple(hints),
+        tuple(names), note,
+    )  # fmt: skip

@@ -1,0 +1,153 @@
+"""Exercise notebooks from one source each: a percent script with the solutions marked.
+
+``exercises/source/NN-name.py`` is the only copy an instructor edits. Cells start at ``# %%``
+(``# %% [markdown]`` for text, each line behind ``# ``). Inside a code cell the lines between
+``### BEGIN SOLUTION`` and ``### END SOLUTION`` are the answer: the student notebook gets
+``raise NotImplementedError()`` in their place, the solution notebook keeps them (markers removed).
+Both are written with cleared outputs and stable cell ids, so building twice gives the same bytes
+and a test can tell when a committed student notebook is stale.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
+# Where a notebook opened without raytrace (Colab, a fresh Jupyter) installs it from: the course's
+# copy of this repository. Change it here and rebuild (``raytrace exercises``) for your course.
+INSTALL_SOURCE = "git+https://github.com/raytrace-course/raytrace"
+SETUP = f"""\
+# Setup. In Colab, or any Python without raytrace, this installs it (a minute, once);
+# elsewhere it does nothing. Run it first.
+import importlib.util
+import pathlib
+import subprocess
+import sys
+
+if importlib.util.find_spec("raytrace") is None:
+    here = pathlib.Path.cwd()
+    checkout = next((p for p in (here, *here.parents) if (p / "raytrace" / "__init__.py").exists()), None)
+    source = str(checkout) if checkout else "{INSTALL_SOURCE}"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", source], check=True)"""
+CELL = re.compile(r"^# %%(.*)$")
+STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
+
+
+class SourceError(ValueError):
+    """An exercise source that cannot be turned into notebooks (names the file and line)."""
+
+
+def parse(text: str, source: str = "<source>") -> list[tuple[str, str]]:
+    """``[(cell_type, text), ...]`` of a percent script."""
+    cells: list[tuple[str, list[str]]] = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        match = CELL.match(line)
+        if match:
+            header = match.group(1).strip()
+            if header not in ("", "[markdown]"):
+                raise SourceError(f"{source}:{number}: unknown cell header {line!r}")
+            cells.append(("markdown" if header else "code", []))
+        elif not cells:
+            if line.strip():
+                raise SourceError(f"{source}:{number}: text before the first '# %%'")
+        elif cells[-1][0] == "markdown":
+            if line and not line.startswith("#"):
+                raise SourceError(f"{source}:{number}: a markdown line must start with '#'")
+            cells[-1][1].append(line[2:] if line.startswith("# ") else line[1:])
+        else:
+            cells[-1][1].append(line)
+    return [(kind, "\n".join(lines).strip("\n")) for kind, lines in cells]
+
+
+def _solution_blocks(code: str, source: str):
+    """Yield ``(line, in_solution, indent)``; marker lines themselves are yielded as None."""
+    inside, indent = False, ""
+    for line in code.split("\n"):
+        stripped = line.strip()
+        if stripped == BEGIN:
+            if inside:
+                raise SourceError(f"{source}: nested {BEGIN}")
+            inside, indent = True, line[: len(line) - len(line.lstrip())]
+            yield None, True, indent
+        elif stripped == END:
+            if not inside:
+                raise SourceError(f"{source}: {END} without {BEGIN}")
+            inside = False
+            yield None, False, indent
+        else:
+            yield line, inside, indent
+    if inside:
+        raise SourceError(f"{source}: {BEGIN} without {END}")
+
+
+def student_code(code: str, source: str = "<source>") -> str:
+    out = []
+    for line, inside, indent in _solution_blocks(code, source):
+        if line is None and inside:
+            out.extend(indent + s for s in STUB)
+        elif line is not None and not inside:
+            out.append(line)
+    return "\n".join(out)
+
+
+def solution_code(code: str, source: str = "<source>") -> str:
+    return "\n".join(line for line, _, _ in _solution_blocks(code, source) if line is not None)
+
+
+def has_solution(code: str) -> bool:
+    return BEGIN in code
+
+
+def notebook(cells, exercise: str, solution: bool, source: str = "<source>"):
+    """An nbformat v4 notebook of ``cells`` (student or solution version)."""
+    import nbformat
+
+    nb = nbformat.v4.new_notebook()
+    nb.metadata = {
+        "kernelspec": {"display_name": "Python 3", "language": "python", "name": "python3"},
+        "language_info": {"name": "python"},
+        "raytrace": {"exercise": exercise, "version": "solution" if solution else "student"},
+    }
+    cells = [cells[0], ("code", SETUP), *cells[1:]]  # the setup cell comes right after the title
+    for index, (kind, text) in enumerate(cells):
+        cell_id = f"{exercise}-{index:02d}"
+        if kind == "markdown":
+            nb.cells.append(nbformat.v4.new_markdown_cell(text, id=cell_id))
+        else:
+            code = solution_code(text, source) if solution else student_code(text, source)
+            nb.cells.append(nbformat.v4.new_code_cell(code, id=cell_id))
+    return nb
+
+
+def notebook_text(nb) -> str:
+    import nbformat
+
+    return nbformat.writes(nb) + "\n"
+
+
+def build(source_dir: Path, out_dir: Path, solution: bool = False) -> dict[Path, str]:
+    """``{path: text}`` of every notebook built from ``source_dir/*.py`` (nothing written)."""
+    sources = sorted(Path(source_dir).glob("*.py"))
+    if not sources:
+        raise SourceError(f"{source_dir}: no exercise sources (*.py)")
+    out = {}
+    for path in sources:
+        cells = parse(path.read_text(encoding="utf-8"), str(path))
+        if not any(kind == "code" and has_solution(text) for kind, text in cells):
+            raise SourceError(f"{path}: no {BEGIN} ... {END} block")
+        nb = notebook(cells, path.stem, solution, str(path))
+        out[Path(out_dir) / f"{path.stem}.ipynb"] = notebook_text(nb)
+    return out
+
+
+def stale(source_dir: Path, out_dir: Path) -> list[Path]:
+    """The student notebooks in ``out_dir`` that differ from what ``source_dir`` builds."""
+    return [
+        path
+        for path, text in build(source_dir, out_dir).items()
+        if not path.exists() or path.read_text(encoding="utf-8") != text
+    ]
+
+
+__all__ = ["SourceError", "build", "notebook", "parse", "solution_code", "stale", "student_code"]

@@ -1,0 +1,94 @@
+"""Where a student's camera rays go: read a ray back, and find the pixel it passes through."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+from .core import Failure
+from .probe import vec
+
+SAMPLES = 2000  # rays per statistical check: the mean jitter is then known to about 0.006 pixel
+
+
+def ray_parts(ray, name: str = "the ray"):
+    """``(origin, direction)`` of a Ray, a tuple or anything with ``.origin``/``.direction``."""
+    if hasattr(ray, "origin") and hasattr(ray, "direction"):
+        origin, direction = ray.origin, ray.direction
+    elif isinstance(ray, (tuple, list)) and len(ray) == 2:
+        origin, direction = ray
+    else:
+        raise Failure(f"{name} should be a Ray(origin, direction), got {type(ray).__name__}")
+    origin, direction = vec(origin, "the ray's origin"), vec(direction, "the ray's direction")
+    if np.any(np.linalg.norm(direction, axis=-1) == 0):
+        raise Failure("the ray's direction is the zero vector")
+    return origin, direction
+
+
+def test_keys(count: int, seed: int) -> jax.Array:
+    return jax.random.split(jax.random.key(seed), count)
+
+
+def copy_key(key: jax.Array) -> jax.Array:
+    """An equal, unconsumed copy of ``key``: "the same key gives the same answer" can then be
+    checked even under ``jax_debug_key_reuse``."""
+    return jax.random.wrap_key_data(jax.random.key_data(key))
+
+
+def many_rays(fn, camera, keys, i, j):
+    """``fn(camera, key, i, j)`` for every key: ``vmap`` when the function allows it (it should:
+    it is pure JAX), else a Python loop over the first 300 keys."""
+    try:
+        out = jax.vmap(lambda k: ray_parts_tuple(fn(camera, k, i, j)))(keys)
+    except Failure:
+        raise
+    except Exception:  # noqa: BLE001 - not vmappable: fall back to calling it one key at a time
+        pairs = [ray_parts(fn(camera, k, i, j)) for k in keys[:300]]
+        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+    return ray_parts(out)
+
+
+def ray_parts_tuple(ray):
+    if hasattr(ray, "origin") and hasattr(ray, "direction"):
+        return ray.origin, ray.direction
+    return tuple(ray)
+
+
+def pixel_coordinates(camera, origin, direction, plane_point=None):
+    """Where the rays cross the viewport plane, in pixel units: ``(x, y)`` with pixel ``(i, j)``'s
+    centre at ``(i, j)``; NaN for a ray parallel to the plane or pointing away from it.
+
+    The plane is the one through ``plane_point`` (default ``pixel00_loc``) facing ``w``.
+    """
+    cam = jax.tree.map(lambda x: np.asarray(x, np.float64), camera)
+    p0 = cam.pixel00_loc if plane_point is None else np.asarray(plane_point, np.float64)
+    denom = direction @ cam.w
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = ((p0 - origin) @ cam.w) / denom
+        t = np.where(t > 0, t, np.nan)
+    hit = origin + t[..., None] * direction - cam.pixel00_loc
+    du, dv = cam.pixel_delta_u, cam.pixel_delta_v
+    return hit @ du / (du @ du), hit @ dv / (dv @ dv)
+
+
+def offsets(camera, origin, direction, i, j):
+    """The jitter of each ray: where it crosses the viewport, relative to pixel ``(i, j)``'s centre,
+    in pixels (each in ``[-0.5, 0.5)`` for a ray through that pixel)."""
+    x, y = pixel_coordinates(camera, origin, direction)
+    return np.asarray(x) - i, np.asarray(y) - j
+
+
+def inside_pixel(dx, dy, slack: float = 1e-3) -> bool:
+    d = np.stack([dx, dy])
+    return bool(np.all(np.isfinite(d)) and np.all(np.abs(d) <= 0.5 + slack))
+
+
+def uniform_chi2(x, low: float, high: float, bins: int = 10) -> float:
+    """Pearson's chi-square of ``x`` against the uniform density on ``[low, high)``."""
+    counts, _ = np.histogram(x, bins=bins, range=(low, high))
+    expected = len(x) / bins
+    outside = len(x) - counts.sum()
+    return float(np.sum((counts - expected) ** 2) / expected + outside * 1e6)
+
+
+CHI2_LIMIT_9DOF = 50.0  # chance of a correct sampler exceeding it: about 1e-7
