@@ -35,22 +35,23 @@ def _seconds() -> float:
 def check(name: str, answer: Any) -> None:
     """Run question ``name``'s checks on ``answer`` and print the feedback (the check cell).
     Prints rather than returns, so the feedback shows wherever the call sits in its cell."""
-    result = run_question(question(name), answer, seconds_per_check=_seconds())
-    if not grading():
-        print(result.feedback())
+    if grading():  # the grader scores the whole notebook once, at its end
+        return
+    print(run_question(question(name), answer, seconds_per_check=_seconds()).feedback())
 
 
 def score(exercise_name: str, namespace: dict) -> None:
     """Print the exercise's score so far (every question, as the grader will count it)."""
+    if grading():
+        return
     results = [
         run_question(q, namespace.get(q.name), seconds_per_check=_seconds())
         for q in exercise(exercise_name)
     ]
     total, best = sum(r.points for r in results), sum(r.max_points for r in results)
-    if not grading():
-        for r in results:
-            print(f"  {r.points:>2} / {r.max_points:<2}  {r.title} ({r.question})")
-        print(f"Total: {total} / {best} points")
+    for r in results:
+        print(f"  {r.points:>2} / {r.max_points:<2}  {r.title} ({r.question})")
+    print(f"Total: {total} / {best} points")
 
 
 def report(exercise_name: str, namespace: dict, marker: str) -> None:

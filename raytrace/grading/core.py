@@ -197,7 +197,7 @@ def _error_message(err: BaseException) -> str:
             "a PRNG key was consumed twice (jax_debug_key_reuse caught it): split the key, "
             "one for each random draw"
         )
-    if isinstance(err, NotImplementedError):
+    if isinstance(err, NotImplementedError) or isinstance(err.__cause__, NotImplementedError):
         return "not implemented yet (the function still raises NotImplementedError)"
     if isinstance(err, Failure):
         return short(str(err))
@@ -205,7 +205,18 @@ def _error_message(err: BaseException) -> str:
 
 
 def run_question(question: Question, answer: Any, *, seconds_per_check: float = 60.0):
-    """Score ``answer`` (the student's function, or None when it is missing) on ``question``."""
+    """Score ``answer`` (the student's function, or None when it is missing) on ``question``.
+
+    Key reuse is judged by behaviour (samples that repeat), so the checks run with JAX's
+    ``jax_debug_key_reuse`` off: the score is the same whatever the notebook configured.
+    """
+    import jax
+
+    with jax.debug_key_reuse(False):
+        return _run_question(question, answer, seconds_per_check)
+
+
+def _run_question(question: Question, answer: Any, seconds_per_check: float):
     if answer is None or not callable(answer):
         note = (
             f"{question.name} is not defined: run the cell that defines it"
@@ -219,11 +230,17 @@ def run_question(question: Question, answer: Any, *, seconds_per_check: float = 
 
     _MEMO.clear()
     results = []
+    timed_out = False
     for check in question.checks:
+        if timed_out:  # a function that hung once is not waited for again
+            message = "not run: the function did not return in an earlier check"
+            results.append(CheckResult(check.name, 0, check.points, message, check.hidden))
+            continue
         try:
             with time_limit(seconds_per_check):
                 check.run(answer)
         except Exception as err:  # noqa: BLE001 - any failure of student code is a failed check
+            timed_out = isinstance(err, TimeLimit)
             results.append(
                 CheckResult(check.name, 0, check.points, _error_message(err), check.hidden)
             )
@@ -231,7 +248,7 @@ def run_question(question: Question, answer: Any, *, seconds_per_check: float = 
             results.append(CheckResult(check.name, check.points, check.points, "", check.hidden))
 
     hints, names = [], []
-    if any(not r.passed for r in results):
+    if any(not r.passed for r in results) and not timed_out:
         for mistake in question.mistakes:
             try:
                 with time_limit(seconds_per_check):

@@ -70,7 +70,7 @@ def check_disk_random(fn):
 
 def _radius_is(fn, value):
     got = attempt(_disk, fn)
-    return got is not None and close(np.linalg.norm(got[0]), value)
+    return got is not None and close(np.linalg.norm(got[0]), abs(value))
 
 
 def disk_degrees(fn):

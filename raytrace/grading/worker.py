@@ -111,9 +111,11 @@ def run(notebook_path: Path, exercise: str, timeout: float, grade_timeout: float
             continue
         for out in cell.get("outputs", []):
             if out.get("output_type") == "error":
-                errors.append(
-                    {"cell": index + 1, "error": _short(f"{out.get('ename')}: {out.get('evalue')}")}
-                )
+                if out.get("ename") == "KeyboardInterrupt":  # the interrupt sent on timeout
+                    text = f"CellTimeoutError: ran longer than {timeout:g} s and was interrupted"
+                else:
+                    text = f"{out.get('ename')}: {out.get('evalue')}"
+                errors.append({"cell": index + 1, "error": _short(text)})
     for index, reason in skipped.items():
         errors.append({"cell": index + 1, "error": reason})
 
