@@ -616,6 +616,16 @@ def _stress(args: argparse.Namespace) -> int:
 
 
 def _grade(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    missing = [
+        m for m in ("nbformat", "nbclient", "ipykernel") if importlib.util.find_spec(m) is None
+    ]
+    if missing:
+        raise UsageError(
+            f"grading needs {', '.join(missing)}: run 'sh bootstrap.sh test' "
+            "or pip install 'raytrace[grade]'"
+        )
     from .grading import grader, registry
 
     timeout = _number("--timeout", args.timeout)

@@ -122,13 +122,13 @@ MISTAKES = [
      "direction is the pixel sample"),
     ("04-get-ray", "camera_rays",
      [("keys = jax.random.split(key, (height, width, samples_per_pixel))",
-       "keys = jnp.stack([key] * (height * width * samples_per_pixel)).reshape("
-       "height, width, samples_per_pixel)")],
+       ("keys = jnp.stack([key] * (height * width * samples_per_pixel)).reshape("
+       "height, width, samples_per_pixel)"))],
      "one key for every sample"),
     ("04-get-ray", "camera_rays",
      [("keys = jax.random.split(key, (height, width, samples_per_pixel))",
-       "keys = jnp.stack([jax.random.split(key, samples_per_pixel)] * (height * width)).reshape("
-       "height, width, samples_per_pixel)")],
+       ("keys = jnp.stack([jax.random.split(key, samples_per_pixel)] * (height * width)).reshape("
+       "height, width, samples_per_pixel)"))],
      "one key for every pixel"),
     ("04-get-ray", "camera_rays",
      [("jnp.arange(height), jnp.arange(width), indexing=\"ij\"",
@@ -166,8 +166,8 @@ MISTAKES = [
      "square instead of disk"),
     ("06-defocus-blur", "defocus_ray",
      [("p = rt.sampling.random_in_unit_disk(key_lens)",
-       "r, a = jax.random.uniform(key_lens, (2,)) * jnp.array([1.0, 6.283185307])\n"
-       "    p = r * jnp.array([jnp.cos(a), jnp.sin(a)])")],
+       ("r, a = jax.random.uniform(key_lens, (2,)) * jnp.array([1.0, 6.283185307])\n"
+       "    p = r * jnp.array([jnp.cos(a), jnp.sin(a)])"))],
      "disk not uniform"),
 ]  # fmt: skip
 
@@ -195,7 +195,7 @@ def test_the_issue_s_named_mistakes_are_all_recognised():
 
 # Correct answers written differently from the reference.
 EQUIVALENT = {
-    "camera_basis": '''
+    "camera_basis": """
 import numpy as np
 def camera_basis(lookfrom, lookat, vup):
     f, a, up = (np.asarray(x, dtype=np.float64) for x in (lookfrom, lookat, vup))
@@ -204,27 +204,27 @@ def camera_basis(lookfrom, lookat, vup):
     u = np.cross(up, w)
     u /= np.linalg.norm(u)
     return [u, np.cross(w, u), w]
-''',
-    "viewport_size": '''
+""",
+    "viewport_size": """
 import math
 def viewport_size(vfov, focus_dist, image_width, aspect_ratio):
     height = 2 * focus_dist * math.tan(math.pi * vfov / 360)
     rows = max(1, int(image_width / aspect_ratio))
     return (image_width * height / rows, height)
-''',
-    "pixel_grid": '''
+""",
+    "pixel_grid": """
 def pixel_grid(center, w, focus_dist, viewport_u, viewport_v, image_width, image_height):
     du, dv = viewport_u / image_width, viewport_v / image_height
     middle = center - focus_dist * w
     first = middle - (image_width - 1) / 2 * du - (image_height - 1) / 2 * dv
     return first, du, dv
-''',
-    "sample_square": '''
+""",
+    "sample_square": """
 import jax
 def sample_square(key):
     return jax.random.uniform(key, (2,)) - 0.5
-''',
-    "get_ray": '''
+""",
+    "get_ray": """
 import jax, jax.numpy as jnp
 import raytrace as rt
 def get_ray(camera, key, i, j):
@@ -232,8 +232,8 @@ def get_ray(camera, key, i, j):
     target = camera.pixel00_loc + (i + dx) * camera.pixel_delta_u + (j + dy) * camera.pixel_delta_v
     d = target - camera.center
     return (camera.center, d / jnp.linalg.norm(d))
-''',
-    "camera_rays": '''
+""",
+    "camera_rays": """
 import jax, jax.numpy as jnp
 import raytrace as rt
 def camera_rays(camera, key, samples_per_pixel):
@@ -245,8 +245,8 @@ def camera_rays(camera, key, samples_per_pixel):
         return p - camera.center
     d = jax.vmap(jax.vmap(one, (None, 0)), (0, None))(jnp.arange(h * w), jnp.arange(samples_per_pixel))
     return rt.Ray(camera.center, d.reshape(h, w, samples_per_pixel, 3))
-''',
-    "defocus_ray": '''
+""",
+    "defocus_ray": """
 import jax, jax.numpy as jnp
 import raytrace as rt
 def defocus_ray(camera, key, i, j):
@@ -258,7 +258,7 @@ def defocus_ray(camera, key, i, j):
     target = camera.pixel00_loc + (i + dx) * camera.pixel_delta_u + (j + dy) * camera.pixel_delta_v
     d = target - origin
     return rt.Ray(origin, 3.0 * d / jnp.linalg.norm(d))
-''',
+""",
 }
 
 

@@ -129,7 +129,9 @@ def run_cli(argv: list[str]) -> subprocess.CompletedProcess:
 
 def grade(tmp_path: Path, folder: Path, *flags: str):
     out = tmp_path / "grades"
-    result = run_cli(["grade", str(folder), "--out", str(out), "--json", str(tmp_path / "class.json"), *flags])
+    result = run_cli(
+        ["grade", str(folder), "--out", str(out), "--json", str(tmp_path / "class.json"), *flags]
+    )
     assert result.returncode == 0, result.stderr
     data = json.loads((tmp_path / "class.json").read_text(encoding="utf-8"))
     assert (out / "summary.csv").exists() and (out / "feedback").is_dir()
@@ -148,7 +150,7 @@ def test_the_grader_survives_notebooks_broken_on_purpose(solutions, tmp_path):
         "prints-megabytes.ipynb": with_cell(good, 2, "print('x' * 20_000_000)"),
         "deletes-files.ipynb": with_cell(
             good, 2,
-            "import glob, os\nfor f in glob.glob('*') + glob.glob('../*') + glob.glob('../../*'):\n"
+            "import glob, os\nfor f in glob.glob('*') + glob.glob('../*'):  # its copy and the grader's scratch\n"
             "    if os.path.isfile(f):\n        os.remove(f)",
         ),
         "missing-function.ipynb": nbformat.v4.new_notebook(

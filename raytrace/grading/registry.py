@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-from . import (
-    ex01_camera_basis,
-    ex02_field_of_view,
-    ex03_viewport_and_pixels,
-    ex04_get_ray,
-    ex05_practice_camera,
-    ex06_defocus_blur,
-)
+import importlib
+
 from .core import Question
 
-_MODULES = (
-    ex01_camera_basis,
-    ex02_field_of_view,
-    ex03_viewport_and_pixels,
-    ex04_get_ray,
-    ex05_practice_camera,
-    ex06_defocus_blur,
+_MODULES = tuple(
+    importlib.import_module(f".{name}", __package__)
+    for name in (
+        "ex01_camera_basis",
+        "ex02_field_of_view",
+        "ex03_viewport_and_pixels",
+        "ex04_get_ray",
+        "ex05_practice_camera",
+        "ex06_defocus_blur",
+    )
 )
 EXERCISES: dict[str, tuple[Question, ...]] = {m.EXERCISE: m.QUESTIONS for m in _MODULES}
 QUESTIONS: dict[str, Question] = {q.name: q for qs in EXERCISES.values() for q in qs}
