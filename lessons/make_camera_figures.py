@@ -118,7 +118,7 @@ def up_and_handedness() -> None:
     normal = camera(lookfrom, 50.0)
     flipped = camera(lookfrom, 50.0, vup=(0.0, -1.0, 0.0))
     images = [render(normal), render(flipped), render(mirrored(normal))]
-    titles = ["vup (0, 1, 0)", "vup (0, -1, 0): a half turn", "cross(w, vup): mirrored"]
+    titles = ["vup (0, 1, 0)", "vup (0, -1, 0): a half turn", "cross(w, vup) and cross(u, w): mirrored"]
     save(panels(images, titles, 3), "camera-vup.png")
 
 
