@@ -29,7 +29,8 @@ if importlib.util.find_spec("raytrace") is None:
     here = pathlib.Path.cwd()
     checkout = next((p for p in (here, *here.parents) if (p / "raytrace" / "__init__.py").exists()), None)
     source = str(checkout) if checkout else "{INSTALL_SOURCE}"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", source], check=True)"""
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", source], check=True)
+    importlib.invalidate_caches()  # let this running kernel find what pip just installed"""
 CELL = re.compile(r"^# %%(.*)$")
 STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
 
