@@ -124,32 +124,37 @@ class QuestionResult:
 
     def feedback(self) -> str:
         """The text a student reads under the check cell."""
-        lines = [f"{self.title} ({self.question}): {self.points} / {self.max_points} points"]
-        if self.note:
-            lines.append(f"  {self.note}")
-        for c in self.checks:
-            if c.hidden:
-                continue
-            mark = "PASS" if c.passed else "FAIL"
-            lines.append(f"  [{mark}] {c.name} ({c.points}/{c.max_points})")
-            if c.message and not c.passed:
-                lines.append(f"         {c.message}")
-        hidden = [c for c in self.checks if c.hidden]
-        if hidden:
-            passed = sum(c.passed for c in hidden)
-            lines.append(
-                f"  [{'PASS' if passed == len(hidden) else 'FAIL'}] hidden checks: {passed} of "
-                f"{len(hidden)} passed ({sum(c.points for c in hidden)}/"
-                f"{sum(c.max_points for c in hidden)})"
-            )
-        for hint in self.hints:
-            lines.append(f"  Hint: {hint}")
-        if self.points == self.max_points:
-            lines.append("  All checks pass.")
-        return "\n".join(lines)
+        return feedback(self.to_dict())
 
     def __str__(self) -> str:
         return self.feedback()
+
+
+def feedback(result: dict) -> str:
+    """The feedback text of one question from its :meth:`QuestionResult.to_dict` (the check cell
+    and the grader's per-student files both print this)."""
+    head = f"{result['title']} ({result['question']}): {result['points']} / {result['max_points']}"
+    lines = [f"{head} points"]
+    if result["note"]:
+        lines.append(f"  {result['note']}")
+    for c in result["checks"]:
+        passed = c["points"] == c["max_points"]
+        lines.append(
+            f"  [{'PASS' if passed else 'FAIL'}] {c['name']} ({c['points']}/{c['max_points']})"
+        )
+        if c["message"] and not passed:
+            lines.append(f"         {c['message']}")
+    hidden = result["hidden_checks"]
+    if hidden["total"]:
+        lines.append(
+            f"  [{'PASS' if hidden['passed'] == hidden['total'] else 'FAIL'}] hidden checks: "
+            f"{hidden['passed']} of {hidden['total']} passed "
+            f"({hidden['points']}/{hidden['max_points']})"
+        )
+    lines += [f"  Hint: {hint}" for hint in result["hints"]]
+    if result["points"] == result["max_points"]:
+        lines.append("  All checks pass.")
+    return "\n".join(lines)
 
 
 def short(message: str, limit: int = MESSAGE_LIMIT) -> str:

@@ -26,6 +26,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from ..scene import write_atomic
+from .core import feedback, run_question
 from .registry import EXERCISES
 from .registry import exercise as exercise_questions
 
@@ -87,16 +88,10 @@ def detect_exercise(path: Path, default: str | None = None) -> str | None:
 
 
 def _empty_questions(exercise: str | None, note: str) -> list[dict]:
+    """Zero for every question of ``exercise``, in the same shape as a graded one."""
     if exercise is None:
         return []
-    return [
-        {
-            "question": q.name, "title": q.title, "points": 0, "max_points": q.max_points,
-            "hints": [], "mistakes": [], "note": note, "checks": [],
-            "hidden_checks": {"passed": 0, "total": sum(c.hidden for c in q.checks)},
-        }
-        for q in exercise_questions(exercise)
-    ]  # fmt: skip
+    return [{**run_question(q, None).to_dict(), "note": note} for q in exercise_questions(exercise)]
 
 
 def grade_one(path: Path, exercise: str | None, timeout: float, memory_mb: int) -> Submission:
@@ -201,24 +196,11 @@ def grade_all(
 
 
 def feedback_text(sub: Submission) -> str:
-    lines = [
-        f"{sub.path.name}: {sub.score} / {sub.max_score} points ({sub.exercise or 'exercise unknown'})",
-        "",
-    ]
+    """What one student gets: the same feedback as the check cells, then the grader's notes."""
+    title = f"{sub.path.name}: {sub.score} / {sub.max_score} points"
+    lines = [f"{title} ({sub.exercise or 'exercise unknown'})", ""]
     for q in sub.questions:
-        lines.append(f"{q['title']} ({q['question']}): {q['points']} / {q['max_points']}")
-        if q.get("note"):
-            lines.append(f"  {q['note']}")
-        for c in q["checks"]:
-            mark = "PASS" if c["points"] == c["max_points"] else "FAIL"
-            lines.append(f"  [{mark}] {c['name']} ({c['points']}/{c['max_points']})")
-            if c["message"] and mark == "FAIL":
-                lines.append(f"         {c['message']}")
-        hidden = q.get("hidden_checks", {})
-        if hidden.get("total"):
-            lines.append(f"  hidden checks: {hidden['passed']} of {hidden['total']} passed")
-        lines += [f"  Hint: {h}" for h in q["hints"]]
-        lines.append("")
+        lines += [feedback(q), ""]
     if sub.cell_errors:
         lines.append("Cells that failed:")
         lines += [f"  cell {e['cell']}: {e['error']}" for e in sub.cell_errors]

@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+from .core import short
+
 OUTPUT_LIMIT = 20_000  # characters of output kept per cell: a notebook that prints megabytes
 RESTARTS = 3  # how many cells may kill the kernel before the submission is given up on
 
@@ -49,11 +51,6 @@ def grade_cell_source(exercise: str, marker: str) -> str:
         "import raytrace.grading as _raytrace_grading\n"
         f"_raytrace_grading.report({exercise!r}, globals(), {marker!r})"
     )
-
-
-def _short(text: str, limit: int = 300) -> str:
-    text = " ".join(str(text).split())
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def run(notebook_path: Path, exercise: str, timeout: float, grade_timeout: float) -> dict:
@@ -97,7 +94,7 @@ def run(notebook_path: Path, exercise: str, timeout: float, grade_timeout: float
             break
         except (DeadKernelError, RuntimeError, TimeoutError) as err:
             if current is None or current == grade_index:
-                events.append(f"the kernel died while grading: {_short(err)}")
+                events.append(f"the kernel died while grading: {short(err)}")
                 break
             reason = f"it stopped the kernel ({type(err).__name__}; out of memory?)"
             skipped[current] = reason
@@ -115,7 +112,7 @@ def run(notebook_path: Path, exercise: str, timeout: float, grade_timeout: float
                     text = f"CellTimeoutError: ran longer than {timeout:g} s and was interrupted"
                 else:
                     text = f"{out.get('ename')}: {out.get('evalue')}"
-                errors.append({"cell": index + 1, "error": _short(text)})
+                errors.append({"cell": index + 1, "error": short(text)})
     for index, reason in skipped.items():
         errors.append({"cell": index + 1, "error": reason})
 
@@ -127,7 +124,7 @@ def run(notebook_path: Path, exercise: str, timeout: float, grade_timeout: float
                 questions = json.loads(line[len(marker) :])
         if out.get("output_type") == "error":
             events.append(
-                f"grading failed: {_short(out.get('ename', '') + ': ' + out.get('evalue', ''))}"
+                f"grading failed: {short(out.get('ename', '') + ': ' + out.get('evalue', ''))}"
             )
     return {
         "questions": questions,
