@@ -646,15 +646,15 @@ def _grade(args: argparse.Namespace) -> int:
     for name in args.submissions:
         if not Path(name).exists():
             raise UsageError(f"{name!r}: no such notebook or folder")
-    paths = grader.find_notebooks(args.submissions)
-    if not paths:
-        raise UsageError(f"no notebooks (*.ipynb) in {', '.join(args.submissions)}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out: {str(out)!r} is not a folder")
     for flag, value in (("--json", args.json), ("--csv", args.csv)):
         if value:
             _check_output(flag, Path(value))
+    paths = grader.find_notebooks(args.submissions)
+    if not paths:
+        raise UsageError(f"no notebooks (*.ipynb) in {', '.join(args.submissions)}")
 
     def progress(done: int, total: int, sub) -> None:
         print(f"grade: [{done}/{total}] {sub.path} {sub.score}/{sub.max_score} ({sub.seconds:.1f} s)",

@@ -108,6 +108,14 @@ BAD = [
     (["render", "--out", "same.npy", "--linear-out", "same.npy"], "--linear-out"),
     # the library's own limit, checked before any work
     (["render", "--spp", "100000000"], "2^31"),
+    # grading
+    (["grade", "."], "no notebooks"),
+    (["grade", ".", "--jobs", "0"], "--jobs"),
+    (["grade", ".", "--memory", "10"], "--memory"),
+    (["grade", ".", "--timeout", "soon"], "--timeout"),
+    (["grade", ".", "--exercise", "9"], "--exercise"),
+    (["grade", ".", "--csv", "nowhere/x.csv"], "--csv"),
+    (["exercises", "--source", "nowhere"], "nowhere"),
 ]
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -397,3 +398,40 @@ def test_parse_reads_markdown_and_code_cells():
     assert cells == [("markdown", "# Title\ntext"), ("code", "x = 1")]
     with pytest.raises(notebooks.SourceError, match="unknown cell header"):
         notebooks.parse("# %% [raw]\n")
+
+
+def test_raytrace_exercises_rebuilds_and_check_names_what_is_stale(tmp_path, capsys):
+    from raytrace import cli
+
+    source, out = tmp_path / "source", tmp_path / "out"
+    shutil.copytree(SOURCE, source)
+    out.mkdir()
+    assert cli.main(["exercises", "--source", str(source), "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in STUDENT.glob("*.ipynb"))
+    assert cli.main(["exercises", "--source", str(source), "--out", str(out), "--check"]) == 0
+    first = min(source.glob("*.py"))
+    first.write_text(first.read_text(encoding="utf-8") + "\n# %%\nx = 1\n", encoding="utf-8")
+    capsys.readouterr()
+    assert cli.main(["exercises", "--source", str(source), "--out", str(out), "--check"]) == 1
+    assert f"stale: {out / (first.stem + '.ipynb')}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("name", "metadata", "expected"),
+    [
+        ("anything.ipynb", {"raytrace": {"exercise": "04-get-ray"}}, "04-get-ray"),
+        ("alice-03-viewport-and-pixels.ipynb", {}, "03-viewport-and-pixels"),
+        ("ex2_bob.ipynb", {}, "02-field-of-view"),
+        ("06 carol.ipynb", {}, "06-defocus-blur"),
+        ("homework.ipynb", {}, None),
+    ],
+)
+def test_the_grader_tells_the_exercise_from_metadata_or_file_name(
+    tmp_path, name, metadata, expected
+):
+    from raytrace.grading.grader import detect_exercise
+
+    path = tmp_path / name
+    path.write_text(json.dumps({"cells": [], "metadata": metadata}), encoding="utf-8")
+    assert detect_exercise(path) == expected
+    assert detect_exercise(path, "01-camera-basis") == (expected or "01-camera-basis")
