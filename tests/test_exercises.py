@@ -263,11 +263,16 @@ def defocus_ray(camera, key, i, j):
 }
 
 
-@pytest.mark.parametrize("name", list(EQUIVALENT))
-def test_equivalent_answers_get_full_marks(name):
+@pytest.mark.parametrize("label", list(EQUIVALENT))
+def test_equivalent_answers_get_full_marks(label):
+    name = label.split()[0]
     ns: dict = {}
-    exec(EQUIVALENT[name], ns)  # noqa: S102
+    exec(EQUIVALENT[label], ns)  # noqa: S102
     result = run_question(registry.question(name), ns[name])
+    if "not vmappable" in label:  # every mark but the one for working under jit
+        failed = [c.name for c in result.checks if not c.passed]
+        assert failed == ["works under jax.jit (traced i and j)"], result.feedback()
+        return
     assert result.points == result.max_points, result.feedback()
 
 

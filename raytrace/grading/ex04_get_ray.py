@@ -15,6 +15,7 @@ from .rayprobe import (
     copy_key,
     inside_pixel,
     many_rays,
+    mean_tolerance,
     offsets,
     ray_parts,
     test_keys,
@@ -22,6 +23,7 @@ from .rayprobe import (
 )
 
 EXERCISE = "04-get-ray"
+UNIFORM_SD = 12**-0.5  # the standard deviation of a uniform offset in [-0.5, 0.5)
 
 
 def test_camera(**kw):
@@ -67,7 +69,7 @@ def check_square_range(fn):
     lo, hi, mean = s.min(axis=0), s.max(axis=0), s.mean(axis=0)
     if np.any(lo < -0.5) or np.any(hi >= 0.5 + 1e-6):
         raise Failure(f"offsets should lie in [-0.5, 0.5); they range from {fmt(lo)} to {fmt(hi)}")
-    if np.any(np.abs(mean) > 0.04):
+    if np.any(np.abs(mean) > mean_tolerance(UNIFORM_SD, len(s))):
         raise Failure(f"offsets should average 0 (the pixel's centre); they average {fmt(mean)}")
 
 
@@ -80,7 +82,7 @@ def check_square_uniform(fn):
                 f"offset {axis} is not uniform over [-0.5, 0.5): chi-square {chi2:.1f} on 9 "
                 "degrees of freedom"
             )
-    if abs(np.corrcoef(s[:, 0], s[:, 1])[0, 1]) > 0.15:
+    if abs(np.corrcoef(s[:, 0], s[:, 1])[0, 1]) > mean_tolerance(1.0, len(s)):
         raise Failure("the two offsets are correlated: draw two independent numbers")
 
 
@@ -158,7 +160,7 @@ def check_ray_jitter(fn):
             raise Failure(
                 f"rays should be spread over the whole pixel; {name} they span {np.ptp(d):.3f} pixel"
             )
-        if abs(np.mean(d)) > 0.04:
+        if abs(np.mean(d)) > mean_tolerance(UNIFORM_SD, len(d)):
             raise Failure(
                 f"rays should centre on the pixel; {name} they are {np.mean(d):+.3f} pixel off"
             )
@@ -186,6 +188,17 @@ def check_ray_jit(fn):
     dx, dy = offsets(camera, origin, direction, 4, 2)
     if not inside_pixel(dx, dy):
         raise Failure("under jit the ray missed its pixel")
+
+
+def check_ray_other_camera(fn):
+    camera = test_camera(
+        image_width=11, image_height=4, lookfrom=(5.0, -1.0, 2.0), lookat=(0.0, 0.5, 0.0),
+        vup=(0.2, 1.0, 0.1), vfov=100.0,
+    )  # fmt: skip
+    origin, direction = many_rays(fn, camera, test_keys(300, 70), 10, 3)
+    dx, dy = offsets(camera, origin, direction, 10, 3)
+    if not (inside_pixel(dx, dy) and close(origin, np.broadcast_to(camera.center, origin.shape))):
+        raise Failure("wrong rays for another camera")
 
 
 def _mean_offset(fn):
@@ -388,7 +401,8 @@ QUESTIONS = (
             Check("rays for pixel (i, j) cross the viewport inside that pixel", 2, check_ray_pixel),
             Check("rays spread uniformly over the pixel, centred on it", 2, check_ray_jitter),
             Check("the same key gives the same ray, another key another", 1, check_ray_keys),
-            Check("works under jax.jit", 1, check_ray_jit, hidden=True),
+            Check("works under jax.jit (traced i and j)", 1, check_ray_jit),
+            Check("another camera and pixel", 1, check_ray_other_camera, hidden=True),
         ),
         RAY_MISTAKES,
     ),

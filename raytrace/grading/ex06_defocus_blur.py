@@ -12,7 +12,16 @@ from .core import Check, Failure, Mistake, Question, memo
 from .ex01_camera_basis import reference as basis
 from .ex04_get_ray import test_camera
 from .probe import attempt, close, expect_close, fmt, parts, vec
-from .rayprobe import SAMPLES, copy_key, inside_pixel, many_rays, offsets, ray_parts, test_keys
+from .rayprobe import (
+    SAMPLES,
+    copy_key,
+    inside_pixel,
+    many_rays,
+    mean_tolerance,
+    offsets,
+    ray_parts,
+    test_keys,
+)
 
 EXERCISE = "06-defocus-blur"
 
@@ -136,7 +145,11 @@ def check_lens_uniform(fn):
     r2 = np.sum(disk**2, -1)
     inner = np.mean(r2 < 0.25)  # a quarter of a uniform disk's area lies within half its radius
     mean = disk.mean(axis=0)
-    if abs(inner - 0.25) > 0.05 or np.any(np.abs(mean) > 0.06):
+    n = len(r2)
+    # Within half the radius: a Bernoulli(1/4) fraction; a coordinate: standard deviation 1/2.
+    if abs(inner - 0.25) > mean_tolerance(0.75**0.5 / 2, n) or np.any(
+        np.abs(mean) > mean_tolerance(0.5, n)
+    ):
         raise Failure(
             f"ray origins should be uniform over the disk: {inner:.0%} lie within half the radius "
             f"(uniform: 25%), their mean is {fmt(mean)} radii from the centre"

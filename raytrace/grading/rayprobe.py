@@ -91,4 +91,11 @@ def uniform_chi2(x, low: float, high: float, bins: int = 10) -> float:
     return float(np.sum((counts - expected) ** 2) / expected + outside * 1e6)
 
 
+def mean_tolerance(sd: float, count: int, sigmas: float = 5.0) -> float:
+    """How far the mean of ``count`` draws of standard deviation ``sd`` may stray: 5 sigma, so
+    a correct sampler fails about once in two million checks, whatever the sample count (a
+    function that cannot be vmapped is sampled with fewer rays)."""
+    return sigmas * sd / count**0.5
+
+
 CHI2_LIMIT_9DOF = 50.0  # chance of a correct sampler exceeding it: about 1e-7
