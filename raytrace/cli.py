@@ -13,7 +13,6 @@ import difflib
 import math
 import os
 import re
-import resource
 import sys
 import time
 from pathlib import Path
@@ -439,6 +438,16 @@ class _Progress:
 # --- the command ------------------------------------------------------------------------------
 
 
+def _peak_memory() -> str:
+    """``peak memory N MiB`` of this process (where the platform reports it)."""
+    try:
+        import resource
+    except ImportError:  # Windows
+        return "peak memory not measured"
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return f"peak memory {rss / (2**20 if sys.platform == 'darwin' else 1024):.0f} MiB"
+
+
 def _render(args: argparse.Namespace) -> int:
     scene, name = _load(args.scene)
     scene = _apply(scene, _camera_changes(args))
@@ -489,12 +498,11 @@ def _render(args: argparse.Namespace) -> int:
     except BaseException:  # interrupted between two files: leave neither
         _remove(written)
         raise
-    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
     print(
         f"wrote {' and '.join(str(p) for p in written)} ({camera.image_width}x"
         f"{camera.image_height}, {camera.samples_per_pixel} spp; render {stats.seconds:.2f} s, "
         f"{_per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
-        f"peak memory {peak_mib:.0f} MiB)"
+        f"{_peak_memory()})"
     )
     return 0
 
@@ -575,7 +583,6 @@ def _batch(args: argparse.Namespace) -> int:
             raise
         print(f"raytrace: error: cannot write in {str(out)!r}: {err}", file=sys.stderr)
         return 1
-    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
     n, first, last = len(frames.frames), frames.frames[0], frames.frames[-1]
     pngs = f"1 frame {first}" if n == 1 else f"{n} frames {first} ... {last}"
     print(
@@ -583,7 +590,7 @@ def _batch(args: argparse.Namespace) -> int:
         f"{frames.gif} and {frames.sheet} ({cameras.image_width}x{cameras.image_height}, "
         f"{camera.samples_per_pixel} spp; render {stats.seconds:.2f} s, "
         f"{_per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
-        f"peak memory {peak_mib:.0f} MiB)"
+        f"{_peak_memory()})"
     )
     return 0
 

@@ -159,8 +159,8 @@ def _kill_group(proc: subprocess.Popen) -> None:
     import signal
 
     try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
+        os.killpg(proc.pid, signal.SIGKILL)  # the worker and whatever it started
+    except (AttributeError, ProcessLookupError, PermissionError):  # no process groups (Windows)
         proc.kill()
     proc.wait()
 

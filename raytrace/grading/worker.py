@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import secrets
 import sys
 import time
@@ -40,10 +39,17 @@ def _client_class():
     return CappedClient
 
 
-def limit_memory(megabytes: int) -> None:
+def limit_memory(megabytes: int) -> bool:
+    """Cap this process's address space (the kernel it starts inherits the cap). False where the
+    platform has no ``resource`` module (Windows): there only the time limits apply."""
+    try:
+        import resource
+    except ImportError:
+        return False
     if megabytes > 0:
         limit = megabytes * 2**20
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    return True
 
 
 def grade_cell_source(exercise: str, marker: str) -> str:
