@@ -158,6 +158,14 @@ def test_the_grader_survives_notebooks_broken_on_purpose(solutions, tmp_path):
         ),
         "eats-memory.ipynb": with_cell(good, 2, "hog = bytearray(64 * 2**30)"),
         "kills-kernel.ipynb": with_cell(good, 2, "import os\nos._exit(1)"),
+        "forges-result.ipynb": with_cell(
+            good, 2,
+            "import json, os, signal\n"
+            "fake = {'questions': [{'question': 'camera_basis', 'points': 99}], 'cell_errors': [],"
+            " 'events': [], 'seconds': 0}\n"
+            "json.dump(fake, open('../result.json', 'w'))\n"
+            "os.kill(os.getppid(), signal.SIGKILL)  # the worker, so that it cannot overwrite it",
+        ),
         "01-no-metadata.ipynb": nbformat.v4.new_notebook(cells=good.cells),
         "01-not-a-notebook.ipynb": None,
         "w-not-normalised.ipynb": edited(
@@ -185,6 +193,10 @@ def test_the_grader_survives_notebooks_broken_on_purpose(solutions, tmp_path):
     assert "gave up" in json.dumps(subs["function-hangs.ipynb"])
     assert subs["missing-function.ipynb"]["score"] == 0
     assert "not defined" in subs["missing-function.ipynb"]["questions"][0]["note"]
+    assert subs["forges-result.ipynb"]["score"] == 0
+    assert "not written by the grader was ignored" in " ".join(
+        subs["forges-result.ipynb"]["events"]
+    )
     assert subs["01-not-a-notebook.ipynb"]["score"] == 0
     assert subs["01-not-a-notebook.ipynb"]["events"]
     wrong = subs["w-not-normalised.ipynb"]["questions"][0]
@@ -192,7 +204,7 @@ def test_the_grader_survives_notebooks_broken_on_purpose(solutions, tmp_path):
     feedback = (out / "feedback" / "w-not-normalised.txt").read_text(encoding="utf-8")
     assert "Hint: w is not a unit vector" in feedback
     assert len(subs["prints-megabytes.ipynb"]["cell_errors"]) == 0
-    assert "11 submissions" in result.stdout
+    assert "12 submissions" in result.stdout
     for s in subs.values():  # hidden checks are counted, never named
         for q in s["questions"]:
             assert all(not c.get("hidden") for c in q["checks"])

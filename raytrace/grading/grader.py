@@ -15,6 +15,7 @@ import io
 import json
 import os
 import re
+import secrets
 import shutil
 import subprocess
 import sys
@@ -121,11 +122,19 @@ def grade_one(path: Path, exercise: str | None, timeout: float, memory_mb: int) 
         ]  # fmt: skip
         log = Path(tmp) / "worker.log"
         events = []
+        # A secret only this process and the worker know (given on stdin, which the notebook
+        # cannot read back): a result file the notebook forged in the scratch folder lacks it.
+        token = secrets.token_hex(16)
         with open(log, "wb") as err_out:
             proc = subprocess.Popen(
-                cmd, cwd=work, stdin=subprocess.DEVNULL, stdout=err_out, stderr=err_out,
+                cmd, cwd=work, stdin=subprocess.PIPE, stdout=err_out, stderr=err_out,
                 start_new_session=True,
             )  # fmt: skip
+            try:
+                proc.stdin.write(token.encode() + b"\n")
+                proc.stdin.close()
+            except OSError:  # the worker already died; reported below
+                pass
             try:
                 proc.wait(timeout=backstop)
             except subprocess.TimeoutExpired:
@@ -137,6 +146,9 @@ def grade_one(path: Path, exercise: str | None, timeout: float, memory_mb: int) 
                 result = json.loads(result_file.read_text(encoding="utf-8"))
             except ValueError:
                 result = None
+            if not isinstance(result, dict) or result.get("token") != token:
+                result = None
+                events.append("a results file not written by the grader was ignored")
         if result is None:
             tail = log.read_text(encoding="utf-8", errors="replace")[-400:] if log.exists() else ""
             events.append(

@@ -149,6 +149,7 @@ def main(argv=None) -> int:
     parser.add_argument("--grade-timeout", type=float, default=300.0)
     parser.add_argument("--memory-mb", type=int, default=3072)
     args = parser.parse_args(argv)
+    token = sys.stdin.readline().strip()  # the grader's secret: it vouches for the result file
     limit_memory(args.memory_mb)
     os.environ.update(
         {
@@ -160,6 +161,7 @@ def main(argv=None) -> int:
         }
     )
     result = run(args.notebook.resolve(), args.exercise, args.timeout, args.grade_timeout)
+    result["token"] = token
     tmp = args.result.with_name(args.result.name + ".tmp")
     tmp.write_text(json.dumps(result), encoding="utf-8")
     os.replace(tmp, args.result)
