@@ -40,14 +40,19 @@ def check(name: str, answer: Any) -> None:
     print(run_question(question(name), answer, seconds_per_check=_seconds()).feedback())
 
 
+def run_exercise(exercise_name: str, namespace: dict) -> list[QuestionResult]:
+    """Every question of an exercise, scored on the functions of a notebook's namespace."""
+    return [
+        run_question(q, namespace.get(q.name), seconds_per_check=_seconds())
+        for q in exercise(exercise_name)
+    ]
+
+
 def score(exercise_name: str, namespace: dict) -> None:
     """Print the exercise's score so far (every question, as the grader will count it)."""
     if grading():
         return
-    results = [
-        run_question(q, namespace.get(q.name), seconds_per_check=_seconds())
-        for q in exercise(exercise_name)
-    ]
+    results = run_exercise(exercise_name, namespace)
     total, best = sum(r.points for r in results), sum(r.max_points for r in results)
     for r in results:
         print(f"  {r.points:>2} / {r.max_points:<2}  {r.title} ({r.question})")
@@ -57,10 +62,7 @@ def score(exercise_name: str, namespace: dict) -> None:
 def report(exercise_name: str, namespace: dict, marker: str) -> None:
     """Score every question of an exercise from a notebook's namespace and print the result as
     one JSON line after ``marker`` (the grader's last cell; the marker is a secret per run)."""
-    results = [
-        run_question(q, namespace.get(q.name), seconds_per_check=_seconds()).to_dict()
-        for q in exercise(exercise_name)
-    ]
+    results = [r.to_dict() for r in run_exercise(exercise_name, namespace)]
     print(marker + json.dumps(results), flush=True)
 
 
@@ -77,6 +79,7 @@ __all__ = [
     "grading",
     "question",
     "report",
+    "run_exercise",
     "run_question",
     "score",
 ]

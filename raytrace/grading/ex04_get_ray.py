@@ -12,11 +12,12 @@ from .probe import attempt, close, fmt, vec
 from .rayprobe import (
     CHI2_LIMIT_9DOF,
     SAMPLES,
-    copy_key,
+    expect_deterministic,
     inside_pixel,
     many_rays,
     mean_tolerance,
     offsets,
+    over_keys,
     ray_parts,
     test_keys,
     uniform_chi2,
@@ -43,12 +44,8 @@ def _squares(fn, count=SAMPLES, seed=41):
 
 
 def _draw_squares(fn, count, seed):
-    keys = test_keys(count, seed)
-    try:
-        out = jax.vmap(fn)(keys)
-    except Exception:  # noqa: BLE001 - not vmappable: call it key by key
-        out = [fn(k) for k in keys[:300]]
-    return vec(out, "sample_square(key)", size=2)
+    drawn = over_keys(lambda k: jnp.asarray(fn(k)), test_keys(count, seed))
+    return vec(drawn, "sample_square(key)", size=2)
 
 
 def check_square_shape(fn):
@@ -56,12 +53,11 @@ def check_square_shape(fn):
 
 
 def check_square_keys(fn):
-    a, b = jax.random.split(jax.random.key(1))
-    x, y = np.asarray(fn(a)), np.asarray(fn(copy_key(a)))
-    if not np.array_equal(x, y):
-        raise Failure("the same key should give the same offsets (no hidden random state)")
-    if np.array_equal(x, np.asarray(fn(b))):
-        raise Failure("two different keys gave the same offsets: draw them from the key")
+    expect_deterministic(
+        lambda k: np.asarray(fn(k)), 1,
+        "the same key should give the same offsets (no hidden random state)",
+        "two different keys gave the same offsets: draw them from the key",
+    )  # fmt: skip
 
 
 def check_square_range(fn):
@@ -170,12 +166,11 @@ def check_ray_jitter(fn):
 
 def check_ray_keys(fn):
     camera = test_camera()
-    a, b = jax.random.split(jax.random.key(7))
-    r1, r2, r3 = (_one(fn, camera, k, 1, 1) for k in (a, copy_key(a), b))
-    if not (np.array_equal(r1[1], r2[1])):
-        raise Failure("the same key should give the same ray")
-    if np.array_equal(r1[1], r3[1]):
-        raise Failure("two different keys gave the same ray: draw the jitter from the key")
+    expect_deterministic(
+        lambda k: _one(fn, camera, k, 1, 1)[1], 7,
+        "the same key should give the same ray",
+        "two different keys gave the same ray: draw the jitter from the key",
+    )  # fmt: skip
 
 
 def check_ray_jit(fn):

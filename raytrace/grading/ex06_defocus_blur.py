@@ -14,7 +14,7 @@ from .ex04_get_ray import test_camera
 from .probe import attempt, close, expect_close, fmt, parts, vec
 from .rayprobe import (
     SAMPLES,
-    copy_key,
+    expect_deterministic,
     inside_pixel,
     many_rays,
     mean_tolerance,
@@ -170,12 +170,11 @@ def check_lens_focus(fn):
 
 def check_lens_keys(fn):
     camera = lens_camera()
-    a, b = jax.random.split(jax.random.key(67))
-    r1, r2, r3 = (ray_parts(fn(camera, k, 3, 3)) for k in (a, copy_key(a), b))
-    if not np.array_equal(r1[0], r2[0]):
-        raise Failure("the same key should give the same ray")
-    if np.array_equal(r1[0], r3[0]):
-        raise Failure("two different keys gave the same ray origin")
+    expect_deterministic(
+        lambda k: ray_parts(fn(camera, k, 3, 3))[0], 67,
+        "the same key should give the same ray",
+        "two different keys gave the same ray origin",
+    )  # fmt: skip
 
 
 def check_lens_other_camera(fn):

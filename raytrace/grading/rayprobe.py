@@ -11,14 +11,19 @@ from .probe import vec
 SAMPLES = 2000  # rays per statistical check: the mean jitter is then known to about 0.006 pixel
 
 
-def ray_parts(ray, name: str = "the ray"):
-    """``(origin, direction)`` of a Ray, a tuple or anything with ``.origin``/``.direction``."""
+def ray_fields(ray, name: str = "the ray"):
+    """``(origin, direction)`` of a Ray, a tuple or anything with ``.origin``/``.direction``, as
+    they are (also on tracers, inside ``vmap``)."""
     if hasattr(ray, "origin") and hasattr(ray, "direction"):
-        origin, direction = ray.origin, ray.direction
-    elif isinstance(ray, (tuple, list)) and len(ray) == 2:
-        origin, direction = ray
-    else:
-        raise Failure(f"{name} should be a Ray(origin, direction), got {type(ray).__name__}")
+        return ray.origin, ray.direction
+    if isinstance(ray, (tuple, list)) and len(ray) == 2:
+        return tuple(ray)
+    raise Failure(f"{name} should be a Ray(origin, direction), got {type(ray).__name__}")
+
+
+def ray_parts(ray, name: str = "the ray"):
+    """``ray_fields`` checked and read back as float64 arrays."""
+    origin, direction = ray_fields(ray, name)
     origin, direction = vec(origin, "the ray's origin"), vec(direction, "the ray's direction")
     if np.any(np.linalg.norm(direction, axis=-1) == 0):
         raise Failure("the ray's direction is the zero vector")
@@ -29,29 +34,32 @@ def test_keys(count: int, seed: int) -> jax.Array:
     return jax.random.split(jax.random.key(seed), count)
 
 
-def copy_key(key: jax.Array) -> jax.Array:
-    """An equal, unconsumed copy of ``key``: "the same key gives the same answer" can then be
-    checked even under ``jax_debug_key_reuse``."""
-    return jax.random.wrap_key_data(jax.random.key_data(key))
-
-
-def many_rays(fn, camera, keys, i, j):
-    """``fn(camera, key, i, j)`` for every key: ``vmap`` when the function allows it (it should:
-    it is pure JAX), else a Python loop over the first 300 keys."""
+def over_keys(f, keys, loop_limit: int = 300):
+    """``f(key)`` for every key, stacked: ``vmap`` when the function allows it (it should: it is
+    pure JAX), else a Python loop over the first ``loop_limit`` keys."""
     try:
-        out = jax.vmap(lambda k: ray_parts_tuple(fn(camera, k, i, j)))(keys)
+        return jax.vmap(f)(keys)
     except Failure:
         raise
     except Exception:  # noqa: BLE001 - not vmappable: fall back to calling it one key at a time
-        pairs = [ray_parts(fn(camera, k, i, j)) for k in keys[:300]]
-        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
-    return ray_parts(out)
+        outs = [f(k) for k in keys[:loop_limit]]
+        return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *outs)
 
 
-def ray_parts_tuple(ray):
-    if hasattr(ray, "origin") and hasattr(ray, "direction"):
-        return ray.origin, ray.direction
-    return tuple(ray)
+def many_rays(fn, camera, keys, i, j):
+    """``fn(camera, key, i, j)`` for every key, as float64 ``(origins, directions)``."""
+    return ray_parts(over_keys(lambda k: ray_fields(fn(camera, k, i, j)), keys))
+
+
+def expect_deterministic(answer, seed: int, same: str, different: str) -> None:
+    """``answer(key)`` (an array) is the same for the same key and differs for another one:
+    randomness from the key, not from hidden state. ``same``/``different``: the failure texts."""
+    a, b = jax.random.split(jax.random.key(seed))
+    first = answer(a)
+    if not np.array_equal(first, answer(a)):
+        raise Failure(same)
+    if np.array_equal(first, answer(b)):
+        raise Failure(different)
 
 
 def pixel_coordinates(camera, origin, direction, plane_point=None):
