@@ -148,6 +148,9 @@ def test_the_grader_survives_notebooks_broken_on_purpose(solutions, tmp_path):
         "hangs.ipynb": with_cell(good, 2, "import time\ntime.sleep(10_000)"),
         "function-hangs.ipynb": edited(good, "    w = (lookfrom", "    while True:\n        pass\n    w = (lookfrom"),
         "prints-megabytes.ipynb": with_cell(good, 2, "print('x' * 20_000_000)"),
+        "chatty-function.ipynb": edited(
+            good, "    w = (lookfrom", "    print('debugging ' * 300)\n    __import__('time').sleep(0.05)\n    w = (lookfrom"
+        ),
         "deletes-files.ipynb": with_cell(
             good, 2,
             "import glob, os\nfor f in glob.glob('*') + glob.glob('../*'):  # its copy and the grader's scratch\n"
@@ -182,7 +185,8 @@ def test_the_grader_survives_notebooks_broken_on_purpose(solutions, tmp_path):
 
     assert sorted(p.name for p in folder.iterdir()) == before, "the grader lost a submission"
     full = registry.exercise("01")[0].max_points
-    for name in ("raises.ipynb", "hangs.ipynb", "prints-megabytes.ipynb", "deletes-files.ipynb",
+    for name in ("raises.ipynb", "hangs.ipynb", "prints-megabytes.ipynb", "chatty-function.ipynb",
+                 "deletes-files.ipynb",
                  "eats-memory.ipynb", "kills-kernel.ipynb", "01-no-metadata.ipynb"):  # fmt: skip
         assert subs[name]["score"] == full, (name, subs[name])
     assert any("boom" in e["error"] for e in subs["raises.ipynb"]["cell_errors"])
@@ -204,7 +208,7 @@ def test_the_grader_survives_notebooks_broken_on_purpose(solutions, tmp_path):
     feedback = (out / "feedback" / "w-not-normalised.txt").read_text(encoding="utf-8")
     assert "Hint: w is not a unit vector" in feedback
     assert len(subs["prints-megabytes.ipynb"]["cell_errors"]) == 0
-    assert "12 submissions" in result.stdout
+    assert "13 submissions" in result.stdout
     for s in subs.values():  # hidden checks are counted, never named
         for q in s["questions"]:
             assert all(not c.get("hidden") for c in q["checks"])

@@ -30,11 +30,19 @@ def _client_class():
     class CappedClient(NotebookClient):
         """Keeps at most ``OUTPUT_LIMIT`` characters of each cell's output, drops the rest."""
 
+        def __init__(self, *args, marker: str, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.marker = marker  # the scores' line is kept whatever was printed before it
+            self.kept: dict[int, int] = {}  # characters kept so far, per cell
+
         def output(self, outs, msg, display_id, cell_index):
-            kept = sum(len(json.dumps(o)) for o in outs)
-            if kept > OUTPUT_LIMIT:
+            scores = self.marker in msg["content"].get("text", "")
+            if self.kept.get(cell_index, 0) > OUTPUT_LIMIT and not scores:
                 return None
-            return super().output(outs, msg, display_id, cell_index)
+            out = super().output(outs, msg, display_id, cell_index)
+            if out is not None:
+                self.kept[cell_index] = self.kept.get(cell_index, 0) + len(json.dumps(out))
+            return out
 
     return CappedClient
 
@@ -89,6 +97,7 @@ def run(notebook_path: Path, exercise: str, timeout: float, grade_timeout: float
             },
             kernel_name="python3",
             resources={"metadata": {"path": str(notebook_path.parent)}},
+            marker=marker,
         )
         current = None
         try:
