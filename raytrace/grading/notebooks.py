@@ -4,6 +4,8 @@
 (``# %% [markdown]`` for text, each line behind ``# ``). Inside a code cell the lines between
 ``### BEGIN SOLUTION`` and ``### END SOLUTION`` are the answer: the student notebook gets
 ``raise NotImplementedError()`` in their place, the solution notebook keeps them (markers removed).
+A ``# %% [answer] ID`` cell is a written answer: a markdown cell (its text the prompt) that the
+student writes in and the grader collects, by ``ID``, for the instructor to mark by hand.
 Both are written with cleared outputs and stable cell ids, so building twice gives the same bytes
 and a test can tell when a committed student notebook is stale.
 """
@@ -32,7 +34,9 @@ if importlib.util.find_spec("raytrace") is None:
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", source], check=True)
     importlib.invalidate_caches()  # let this running kernel find what pip just installed"""
 CELL = re.compile(r"^# %%(.*)$")
+ANSWER = re.compile(r"^\[answer\] ([a-z0-9]+(?:-[a-z0-9]+)*)$")  # a written answer's header
 STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
+ANSWER_PLACEHOLDER = "**Your answer:** _write it here (double-click this cell)._"
 
 
 class SourceError(ValueError):
@@ -40,19 +44,28 @@ class SourceError(ValueError):
 
 
 def parse(text: str, source: str = "<source>") -> list[tuple[str, str]]:
-    """``[(cell_type, text), ...]`` of a percent script."""
+    """``[(cell_type, text), ...]`` of a percent script; a written answer's type is
+    ``"answer:ID"``."""
     cells: list[tuple[str, list[str]]] = []
+    seen: set[str] = set()
     for number, line in enumerate(text.splitlines(), start=1):
         match = CELL.match(line)
         if match:
             header = match.group(1).strip()
-            if header not in ("", "[markdown]"):
+            answer = ANSWER.match(header)
+            if answer:
+                if answer.group(1) in seen:
+                    raise SourceError(f"{source}:{number}: a second answer {answer.group(1)!r}")
+                seen.add(answer.group(1))
+                cells.append((f"answer:{answer.group(1)}", []))
+            elif header in ("", "[markdown]"):
+                cells.append(("markdown" if header else "code", []))
+            else:
                 raise SourceError(f"{source}:{number}: unknown cell header {line!r}")
-            cells.append(("markdown" if header else "code", []))
         elif not cells:
             if line.strip():
                 raise SourceError(f"{source}:{number}: text before the first '# %%'")
-        elif cells[-1][0] == "markdown":
+        elif cells[-1][0] != "code":
             if line and not line.startswith("#"):
                 raise SourceError(f"{source}:{number}: a markdown line must start with '#'")
             cells[-1][1].append(line[2:] if line.startswith("# ") else line[1:])
@@ -115,10 +128,36 @@ def notebook(cells, exercise: str, solution: bool, source: str = "<source>"):
         cell_id = f"{exercise}-{index:02d}"
         if kind == "markdown":
             nb.cells.append(nbformat.v4.new_markdown_cell(text, id=cell_id))
+        elif kind.startswith("answer:"):
+            answer_id = kind.removeprefix("answer:")
+            body = f"{text}\n\n{ANSWER_PLACEHOLDER}" if not solution else text
+            cell = nbformat.v4.new_markdown_cell(body, id=cell_id)
+            cell.metadata = {"raytrace": {"answer": answer_id}}
+            nb.cells.append(cell)
         else:
             code = solution_code(text, source) if solution else student_code(text, source)
             nb.cells.append(nbformat.v4.new_code_cell(code, id=cell_id))
     return nb
+
+
+def written_answers(nb) -> dict[str, str]:
+    """``{id: text}`` of the written-answer cells of a notebook (as nbformat reads it): what the
+    student wrote after the prompt, ``""`` where the placeholder is untouched. Collected by the
+    grader from the submitted file itself, so nothing the kernel does can change them."""
+    answers: dict[str, str] = {}
+    for cell in nb.get("cells", []):
+        meta = cell.get("metadata", {}).get("raytrace", {})
+        answer_id = meta.get("answer") if isinstance(meta, dict) else None
+        if not isinstance(answer_id, str) or not ANSWER.match(f"[answer] {answer_id}"):
+            continue
+        text = cell.get("source", "")
+        text = "".join(text) if isinstance(text, list) else str(text)
+        head = ANSWER_PLACEHOLDER.split("_", 1)[0].strip()  # "**Your answer:**"
+        if head in text:
+            text = text.split(head, 1)[1]
+        text = text.strip()
+        answers[answer_id] = "" if text == ANSWER_PLACEHOLDER.split("**", 2)[2].strip() else text
+    return answers
 
 
 def notebook_text(nb) -> str:
@@ -151,4 +190,13 @@ def stale(source_dir: Path, out_dir: Path) -> list[Path]:
     ]
 
 
-__all__ = ["SourceError", "build", "notebook", "parse", "solution_code", "stale", "student_code"]
+__all__ = [
+    "SourceError",
+    "build",
+    "notebook",
+    "parse",
+    "solution_code",
+    "stale",
+    "student_code",
+    "written_answers",
+]
