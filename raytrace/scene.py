@@ -502,13 +502,15 @@ def white_furnace_scene(albedo: float = 0.5, **camera) -> Scene:
     return scene.with_camera(**camera) if camera else scene
 
 
-def final_cover_scene(seed: int = 0, **camera) -> Scene:
+def final_cover_scene(seed: int = 0, *, grid: int = 11, **camera) -> Scene:
     """A fresh draw of the book's closing scene (the shipped ``final_cover`` is the book's own
-    draw): a grey ground, a grid of small random balls and three big ones."""
+    draw): a grey ground, a grid of small random balls and three big ones. ``grid`` is the
+    book's 11: the small balls stand at ``a, b`` in ``range(-grid, grid)``, so a wider grid
+    draws ``(2 grid)²`` of them by the same rules (for scenes that grow)."""
     rng = np.random.default_rng(seed)
     spheres = [Sphere((0.0, -1000.0, 0.0), 1000.0, Lambertian((0.5, 0.5, 0.5)))]
-    for a in range(-11, 11):
-        for b in range(-11, 11):
+    for a in range(-grid, grid):
+        for b in range(-grid, grid):
             choose_mat = rng.random()
             center = (a + 0.9 * rng.random(), 0.2, b + 0.9 * rng.random())
             if math.dist(center, (4.0, 0.2, 0.0)) <= 0.9:
