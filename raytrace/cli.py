@@ -34,8 +34,6 @@ from .scene import (
     write_atomic,
 )
 
-COMMANDS = ("render", "batch", "bench", "stress", "grade", "exercises")
-RESERVED: tuple[str, ...] = ()  # names kept for commands still to come
 PRECISIONS = ("float32", "float64")
 
 # Camera flags and the scene keys (``camera.<key>``) they set.
@@ -60,6 +58,32 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors, and the flags it declares written down (``flags``), so an
+    unknown flag can be answered with the nearest known one. Flags from ``parents`` count."""
+
+    def __init__(self, *args, parents=(), **kwargs):
+        self.flags: set[str] = set()  # before __init__, which declares --help
+        super().__init__(*args, parents=parents, **kwargs)
+        for parent in parents:
+            self.flags |= parent.flags
+
+    def add_argument(self, *names, **kwargs):
+        action = super().add_argument(*names, **kwargs)
+        self.flags.update(action.option_strings)
+        return action
+
+    def add_mutually_exclusive_group(self, **kwargs):
+        group = super().add_mutually_exclusive_group(**kwargs)
+        add = group.add_argument
+
+        def add_argument(*names, **kw):
+            action = add(*names, **kw)
+            self.flags.update(action.option_strings)
+            return action
+
+        group.add_argument = add_argument
+        return group
+
     def error(self, message):  # argparse's own errors: one line, no usage dump
         raise UsageError(message.removeprefix("argument "))
 
@@ -69,20 +93,14 @@ def _near(word: str, choices) -> str:
     return f"; did you mean {close[0]}?" if close else ""
 
 
-def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
-    parser = _Parser(
-        prog="raytrace", description="Ray Tracing in One Weekend, in JAX.", allow_abbrev=False
-    )
-    parser.add_argument("--version", action="version", version=f"raytrace {__version__}")
-    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    render = commands.add_parser(
-        "render",
-        allow_abbrev=False,
-        help="render a scene to a PNG and/or a linear .npy",
-        description="Render a built-in scene or a scene file. Defaults come from the scene; "
-        "flags override them. Vectors are X,Y,Z (write --lookfrom=-2,2,1 for a leading minus).",
-    )
-    render.add_argument(
+# --- flags shared by several commands, declared once (argparse parent parsers) ----------------
+
+
+def _scene_flags() -> _Parser:
+    """``SCENE``, ``--spp``, ``--max-depth``, ``--seed``, ``--width``, ``--progress``: what every
+    rendering command takes."""
+    common = _Parser(add_help=False)
+    common.add_argument(
         "scene",
         nargs="?",
         default=DEFAULT_SCENE,
@@ -90,10 +108,61 @@ def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         help=f"a built-in scene ({', '.join(BUILTIN_SCENES)}; default "
         f"{DEFAULT_SCENE}) or a scene file",
     )
-    render.add_argument("--spp", metavar="N", help="samples per pixel")
-    render.add_argument("--max-depth", metavar="D", help="ray bounces before a path returns black")
-    render.add_argument("--seed", metavar="S", default="0", help="PRNG seed, 0 <= S < 2^32 (0)")
-    render.add_argument("--width", metavar="W", help="image width, keeping the aspect ratio")
+    common.add_argument("--spp", metavar="N", help="samples per pixel")
+    common.add_argument("--max-depth", metavar="D", help="ray bounces before a path returns black")
+    common.add_argument("--seed", metavar="S", default="0", help="PRNG seed, 0 <= S < 2^32 (0)")
+    common.add_argument("--width", metavar="W", help="image width, keeping the aspect ratio")
+    common.add_argument(
+        "--progress",
+        action="store_true",
+        help="report progress on stderr (on by default when it is a terminal)",
+    )
+    return common
+
+
+def _camera_flags() -> _Parser:
+    """The camera's position and lens: each flag sets the scene key ``CAMERA_FLAGS`` names."""
+    camera = _Parser(add_help=False)
+    camera.add_argument("--lookfrom", metavar="X,Y,Z", help="camera position")
+    camera.add_argument("--lookat", metavar="X,Y,Z", help="the point the camera looks at")
+    camera.add_argument("--vup", metavar="X,Y,Z", help="the camera's 'up' direction")
+    camera.add_argument("--vfov", metavar="DEG", help="vertical field of view, degrees")
+    camera.add_argument("--defocus-angle", metavar="DEG", help="defocus cone angle, degrees")
+    camera.add_argument("--focus-dist", metavar="D", help="distance to the plane of focus")
+    return camera
+
+
+# --- one function per command's parser -------------------------------------------------------
+
+
+def _build_parser() -> tuple[_Parser, dict[str, _Parser]]:
+    """The top-level parser and each command's own, by name (in the order of ``--help``)."""
+    parser = _Parser(
+        prog="raytrace", description="Ray Tracing in One Weekend, in JAX.", allow_abbrev=False
+    )
+    parser.add_argument("--version", action="version", version=f"raytrace {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+    scene_flags, camera_flags = _scene_flags(), _camera_flags()
+    built = [
+        _add_render_parser(commands, scene_flags, camera_flags),
+        _add_batch_parser(commands, scene_flags),
+        _add_bench_parser(commands),
+        _add_stress_parser(commands),
+        _add_grade_parser(commands),
+        _add_exercises_parser(commands),
+    ]
+    return parser, {p.prog.split()[-1]: p for p in built}
+
+
+def _add_render_parser(commands, scene_flags, camera_flags) -> _Parser:
+    render = commands.add_parser(
+        "render",
+        parents=[scene_flags, camera_flags],
+        allow_abbrev=False,
+        help="render a scene to a PNG and/or a linear .npy",
+        description="Render a built-in scene or a scene file. Defaults come from the scene; "
+        "flags override them. Vectors are X,Y,Z (write --lookfrom=-2,2,1 for a leading minus).",
+    )
     render.add_argument(
         "--out",
         metavar="FILE.png",
@@ -105,32 +174,17 @@ def _build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         metavar="FILE.npy",
         help="the linear float32 (H, W, 3) per-pixel average, row 0 the top",
     )
-    render.add_argument("--lookfrom", metavar="X,Y,Z", help="camera position")
-    render.add_argument("--lookat", metavar="X,Y,Z", help="the point the camera looks at")
-    render.add_argument("--vup", metavar="X,Y,Z", help="the camera's 'up' direction")
-    render.add_argument("--vfov", metavar="DEG", help="vertical field of view, degrees")
-    render.add_argument("--defocus-angle", metavar="DEG", help="defocus cone angle, degrees")
-    render.add_argument("--focus-dist", metavar="D", help="distance to the plane of focus")
     render.add_argument(
         "--precision",
         default="float32",
         metavar="|".join(PRECISIONS),
         help="float type traced by the kernel (float32)",
     )
-    render.add_argument(
-        "--progress",
-        action="store_true",
-        help="report progress on stderr (on by default when it is a terminal)",
-    )
-    _add_batch_parser(commands)
-    _add_bench_parser(commands)
-    _add_stress_parser(commands)
-    _add_grade_parser(commands)
-    _add_exercises_parser(commands)
-    return parser, render
+    render.set_defaults(func=_render)
+    return render
 
 
-def _add_grade_parser(commands) -> argparse.ArgumentParser:
+def _add_grade_parser(commands) -> _Parser:
     grade = commands.add_parser(
         "grade",
         allow_abbrev=False,
@@ -155,10 +209,11 @@ def _add_grade_parser(commands) -> argparse.ArgumentParser:
     grade.add_argument(
         "--exercise", metavar="NAME", help="the exercise, for notebooks that do not say (01..06)"
     )
+    grade.set_defaults(func=_grade)
     return grade
 
 
-def _add_exercises_parser(commands) -> argparse.ArgumentParser:
+def _add_exercises_parser(commands) -> _Parser:
     ex = commands.add_parser(
         "exercises",
         allow_abbrev=False,
@@ -171,10 +226,11 @@ def _add_exercises_parser(commands) -> argparse.ArgumentParser:
     ex.add_argument("--out", metavar="DIR", default="exercises", help="student notebooks")
     ex.add_argument("--solutions", metavar="DIR", help="also write the solution notebooks here")
     ex.add_argument("--check", action="store_true", help="only check that they are up to date")
+    ex.set_defaults(func=_exercises)
     return ex
 
 
-def _add_bench_parser(commands) -> argparse.ArgumentParser:
+def _add_bench_parser(commands) -> _Parser:
     bench = commands.add_parser(
         "bench",
         allow_abbrev=False,
@@ -187,10 +243,11 @@ def _add_bench_parser(commands) -> argparse.ArgumentParser:
     size.add_argument("--quick", action="store_true", help="fewer samples: within 5 minutes")
     size.add_argument("--smoke", action="store_true", help="tiny images: a check that it runs")
     bench.add_argument("--out", metavar="DIR", default="bench", help="output folder (bench)")
+    bench.set_defaults(func=_bench)
     return bench
 
 
-def _add_stress_parser(commands) -> argparse.ArgumentParser:
+def _add_stress_parser(commands) -> _Parser:
     stress = commands.add_parser(
         "stress",
         allow_abbrev=False,
@@ -201,26 +258,21 @@ def _add_stress_parser(commands) -> argparse.ArgumentParser:
         "its tolerance and the naive mode's. Exit status 0 if every case passes, else 1.",
     )
     stress.add_argument("--quick", action="store_true", help="smaller images, no large image")
+    stress.set_defaults(func=_stress)
     return stress
 
 
-def _add_batch_parser(commands) -> argparse.ArgumentParser:
+def _add_batch_parser(commands, scene_flags) -> _Parser:
     batch = commands.add_parser(
         "batch",
+        parents=[scene_flags],
         allow_abbrev=False,
         help="render many views of a scene in one call: PNG frames, a GIF and a contact sheet",
         description="Render a built-in scene or a scene file through many cameras in one call: "
         "an orbit around the scene's lookat, or the cameras of a JSON file (a list of objects "
         "with the scene format's camera keys lookfrom, lookat, vup, vfov, defocus_angle, "
-        "focus_dist). Writes DIR/<scene>_000.png ..., DIR/<scene>.gif and DIR/<scene>_sheet.png.",
-    )
-    batch.add_argument(
-        "scene",
-        nargs="?",
-        default=DEFAULT_SCENE,
-        metavar="SCENE",
-        help=f"a built-in scene ({', '.join(BUILTIN_SCENES)}; default "
-        f"{DEFAULT_SCENE}) or a scene file",
+        "focus_dist; an image size there wins over --width). Writes DIR/<scene>_000.png ..., "
+        "DIR/<scene>.gif and DIR/<scene>_sheet.png.",
     )
     views = batch.add_mutually_exclusive_group()
     views.add_argument(
@@ -229,37 +281,17 @@ def _add_batch_parser(commands) -> argparse.ArgumentParser:
         help="N views circling the scene's lookat about vup, at its camera's distance and height",
     )
     views.add_argument("--cameras", metavar="FILE.json", help="the views of a JSON list of cameras")
-    batch.add_argument("--spp", metavar="N", help="samples per pixel")
-    batch.add_argument("--max-depth", metavar="D", help="ray bounces before a path returns black")
-    batch.add_argument("--seed", metavar="S", default="0", help="PRNG seed, 0 <= S < 2^32 (0)")
-    batch.add_argument(
-        "--width",
-        metavar="W",
-        help="image width, keeping the aspect ratio (an image size in the cameras file wins)",
-    )
     batch.add_argument("--out", metavar="DIR", help="the folder to write (default <scene>_frames)")
-    batch.add_argument(
-        "--progress",
-        action="store_true",
-        help="report progress on stderr (on by default when it is a terminal)",
-    )
+    batch.set_defaults(func=_batch)
     return batch
 
 
-def _subparser(parser: argparse.ArgumentParser, command: str | None) -> argparse.ArgumentParser:
-    """The parser of ``command`` (``parser`` itself when there is no command)."""
-    for action in parser._actions:
-        if command and isinstance(action, argparse._SubParsersAction):
-            return action.choices.get(command, parser)
-    return parser
-
-
-def _join_negative_values(argv: list[str], parser: argparse.ArgumentParser) -> list[str]:
-    """``--lookfrom -2,2,1`` as ``--lookfrom=-2,2,1``: argparse takes ``-2,2,1`` for a flag."""
-    takes_value = {s for a in parser._actions if a.nargs is None for s in a.option_strings}
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--lookfrom -2,2,1`` as ``--lookfrom=-2,2,1``: argparse takes ``-2,2,1`` for a flag.
+    (A flag that takes no value then reports the value it was given.)"""
     out: list[str] = []
     for arg in argv:
-        if out and out[-1] in takes_value and _NEGATIVE.match(arg):
+        if out and out[-1].startswith("--") and "=" not in out[-1] and _NEGATIVE.match(arg):
             out[-1] = f"{out[-1]}={arg}"
         else:
             out.append(arg)
@@ -267,30 +299,30 @@ def _join_negative_values(argv: list[str], parser: argparse.ArgumentParser) -> l
 
 
 def _parse(argv: list[str]) -> argparse.Namespace | int:
-    parser, render = _build_parser()
+    parser, commands = _build_parser()
+    names = tuple(commands)
     if not argv:
-        raise UsageError(f"missing command ({', '.join(COMMANDS)}); see raytrace --help")
+        raise UsageError(f"missing command ({', '.join(names)}); see raytrace --help")
     first = argv[0]
-    if first in RESERVED:
-        raise UsageError(f"{first}: command not available yet (available: {', '.join(COMMANDS)})")
-    if first not in COMMANDS and not first.startswith("-"):
-        raise UsageError(f"{first}: unknown command{_near(first, COMMANDS)}")
+    if first not in commands and not first.startswith("-"):
+        raise UsageError(f"{first}: unknown command{_near(first, names)}")
     flag = first.split("=", 1)[0]
-    if flag in render._option_string_actions and flag not in parser._option_string_actions:
-        raise UsageError(f"{flag}: flags go after the command (raytrace render {flag} ...)")
+    owners = [name for name, sub in commands.items() if flag in sub.flags]
+    if owners and flag not in parser.flags:
+        raise UsageError(f"{flag}: flags go after the command (raytrace {owners[0]} {flag} ...)")
     try:
-        args, extras = parser.parse_known_args(_join_negative_values(argv, render))
+        args, extras = parser.parse_known_args(_join_negative_values(argv))
     except SystemExit as done:  # --help, --version
         return done.code or 0
     if extras:
         word = extras[0]
         if not word.startswith("-"):
             raise UsageError(f"unexpected argument {word!r}")
-        options = _subparser(parser, args.command)._option_string_actions
+        known = commands[args.command].flags if args.command else parser.flags
         flag = word.split("=", 1)[0]
-        raise UsageError(f"{flag}: unknown flag{_near(flag, options)}")
+        raise UsageError(f"{flag}: unknown flag{_near(flag, known)}")
     if args.command is None:
-        raise UsageError(f"missing command ({', '.join(COMMANDS)}); see raytrace --help")
+        raise UsageError(f"missing command ({', '.join(names)}); see raytrace --help")
     return args
 
 
@@ -717,17 +749,7 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(args, int):
             return args
         enable_compilation_cache()  # a second run of the same shapes compiles nothing
-        if args.command == "batch":
-            return _batch(args)
-        if args.command == "bench":
-            return _bench(args)
-        if args.command == "stress":
-            return _stress(args)
-        if args.command == "grade":
-            return _grade(args)
-        if args.command == "exercises":
-            return _exercises(args)
-        return _render(args)
+        return args.func(args)
     except UsageError as err:
         print(f"raytrace: error: {err}", file=sys.stderr)
         return 2

@@ -303,3 +303,16 @@ def test_failed_write_exits_1_and_leaves_nothing(run_dir, capsys, monkeypatch):
     assert status == 1 and out == ""
     assert err.startswith("raytrace: error: cannot write 'x.npy': ") and err.count("\n") == 1
     assert list(run_dir.iterdir()) == []  # the PNG written first is taken back
+
+
+def test_render_and_batch_share_their_scene_flags(capsys):
+    """The flags both commands take are declared once: each command's help lists them all, and
+    a misspelt one is answered with the same suggestion under either command."""
+    shared = ["--spp", "--max-depth", "--seed", "--width", "--progress"]
+    for command in ("render", "batch"):
+        status, out, _ = _run(capsys, [command, "--help"])
+        assert status == 0 and all(flag in out for flag in shared), out
+        status, out, err = _run(capsys, [command, "--max-dept", "3"])
+        assert_usage_error(status, out, err, "did you mean --max-depth?")
+    status, out, err = _run(capsys, ["batch", "--vfov", "30"])  # a render-only flag
+    assert_usage_error(status, out, err, "--vfov: unknown flag")
