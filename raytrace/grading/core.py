@@ -4,20 +4,25 @@ A :class:`Check` runs the student's function on chosen inputs and raises :class:
 exception) when the answer is wrong. A :class:`Mistake` recognises one named wrong answer by its
 behaviour (what the function returns, never how its code reads) and carries the hint to show.
 ``run_question`` is the one place a score is computed: the check cell in the notebook and the
-batch grader both call it, so they always agree.
+batch grader both call it, so they always agree. A check never holds the student's function, only
+an :class:`~.answer.Answer` that returns plain values: in the grader, the function runs in the
+student's sandboxed kernel and every comparison happens in the grader's own process.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import dataclasses
+import secrets
 import signal
 import threading
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from .answer import Answer, DelegatedAnswer, Missing, StudentError, TimedOut, local
+
 MESSAGE_LIMIT = 300  # characters of an error message shown to a student
-_MEMO: dict = {}  # answers computed once per run_question (see memo)
 
 
 class Failure(AssertionError):
@@ -188,52 +193,91 @@ def time_limit(seconds: float | None) -> Iterator[None]:
         signal.signal(signal.SIGALRM, previous)
 
 
+_memo: contextvars.ContextVar[dict | None] = contextvars.ContextVar("memo", default=None)
+_seed: contextvars.ContextVar[int] = contextvars.ContextVar("seed", default=0)
+
+
 def memo(key: tuple, compute: Callable[[], Any]) -> Any:
-    """``compute()`` once per question run: several checks read the same batch of rays. The memo
-    is emptied before each question, so a student's redefined helper is always seen."""
-    if key not in _MEMO:
-        _MEMO[key] = compute()
-    return _MEMO[key]
+    """``compute()`` once per question run: several checks read the same batch of rays. Each run
+    has its own memo (also when the grader scores several submissions at once, in threads)."""
+    store = _memo.get()
+    if store is None:
+        return compute()
+    if key not in store:
+        store[key] = compute()
+    return store[key]
+
+
+def run_seed() -> int:
+    """This run's seed for the hidden checks' inputs: fresh for every run of the grader, so no
+    table of answers read out of the installed package can match them."""
+    return _seed.get()
 
 
 def _error_message(err: BaseException) -> str:
-    if type(err).__name__ == "KeyReuseError":
-        return (
-            "a PRNG key was consumed twice (jax_debug_key_reuse caught it): split the key, "
-            "one for each random draw"
-        )
-    if isinstance(err, NotImplementedError) or isinstance(err.__cause__, NotImplementedError):
-        return "not implemented yet (the function still raises NotImplementedError)"
     if isinstance(err, Failure):
         return short(str(err))
+    if isinstance(err, TimeLimit):
+        return short(str(err))
+    if isinstance(err, TimedOut):
+        return "gave up: the function did not return in time (does it loop forever?)"
+    if isinstance(err, StudentError):
+        if err.type_name == "KeyReuseError":
+            return (
+                "a PRNG key was consumed twice (jax_debug_key_reuse caught it): split the key, "
+                "one for each random draw"
+            )
+        if err.type_name == "NotImplementedError":
+            return "not implemented yet (the function still raises NotImplementedError)"
+        if err.type_name == "SystemExit":
+            return short(f"{err.message}: a function must return its answer, not stop Python")
+        return short(f"{err.type_name}: {err.message}" if err.message else err.type_name)
     return short(f"{type(err).__name__}: {err}")
 
 
-def run_question(question: Question, answer: Any, *, seconds_per_check: float = 60.0):
-    """Score ``answer`` (the student's function, or None when it is missing) on ``question``.
+def run_question(
+    question: Question,
+    answer: Any,
+    *,
+    seconds_per_check: float | None = 60.0,
+    seed: int | None = None,
+) -> QuestionResult:
+    """Score ``answer`` on ``question``: an :class:`~.answer.Answer` (the grader's remote one), or
+    the student's function itself (run here, as the notebook's check cell does), or None when it
+    is missing. ``seed`` picks the hidden checks' inputs (default: fresh each run).
 
     Key reuse is judged by behaviour (samples that repeat), so the checks run with JAX's
     ``jax_debug_key_reuse`` off: the score is the same whatever the notebook configured.
     """
     import jax
 
-    with jax.debug_key_reuse(False):
-        return _run_question(question, answer, seconds_per_check)
+    if seed is None:
+        seed = secrets.randbelow(2**31)
+    if answer is None or (not callable(answer)):
+        return _not_run(question, _missing_note(question, answer))
+    if not isinstance(answer, Answer):
+        answer = local(answer, question.name)
+    memo_token, seed_token = _memo.set({}), _seed.set(seed)
+    try:
+        with jax.debug_key_reuse(False):
+            return _run_question(question, answer, seconds_per_check)
+    finally:
+        _memo.reset(memo_token)
+        _seed.reset(seed_token)
 
 
-def _run_question(question: Question, answer: Any, seconds_per_check: float):
-    if answer is None or not callable(answer):
-        note = (
-            f"{question.name} is not defined: run the cell that defines it"
-            if answer is None
-            else f"{question.name} should be a function, got {short(repr(answer), 80)}"
-        )
-        checks = tuple(
-            CheckResult(c.name, 0, c.points, "not run", c.hidden) for c in question.checks
-        )
-        return QuestionResult(question.exercise, question.name, question.title, checks, note=note)
+def _missing_note(question: Question, answer: Any) -> str:
+    if answer is None:
+        return f"{question.name} is not defined: run the cell that defines it"
+    return f"{question.name} should be a function, got {short(type(answer).__name__, 80)}"
 
-    _MEMO.clear()
+
+def _not_run(question: Question, note: str, message: str = "not run") -> QuestionResult:
+    checks = tuple(CheckResult(c.name, 0, c.points, message, c.hidden) for c in question.checks)
+    return QuestionResult(question.exercise, question.name, question.title, checks, note=note)
+
+
+def _run_question(question: Question, answer: Answer, seconds_per_check: float | None):
     results = []
     timed_out = False
     for check in question.checks:
@@ -244,8 +288,16 @@ def _run_question(question: Question, answer: Any, seconds_per_check: float):
         try:
             with time_limit(seconds_per_check):
                 check.run(answer)
+        except Missing as err:
+            return _not_run(question, short(str(err)))
+        except DelegatedAnswer as err:
+            note = (
+                f"0 points: {question.name} hands its work to the library's own {err.where}. "
+                "The exercise is to write that step yourself."
+            )
+            return _not_run(question, short(note), "not scored: the library's answer was used")
         except Exception as err:  # noqa: BLE001 - any failure of student code is a failed check
-            timed_out = isinstance(err, TimeLimit)
+            timed_out = isinstance(err, (TimeLimit, TimedOut))
             results.append(
                 CheckResult(check.name, 0, check.points, _error_message(err), check.hidden)
             )
@@ -263,7 +315,6 @@ def _run_question(question: Question, answer: Any, seconds_per_check: float):
             if matched:
                 hints.append(mistake.hint)
                 names.append(mistake.name)
-    _MEMO.clear()
     note = ""
     if all(r.message.startswith("not implemented") for r in results):
         note = f"{question.name} is not written yet: replace `raise NotImplementedError()`"

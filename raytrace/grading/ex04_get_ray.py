@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import camera as rtcamera
+from .answer import StudentError
 from .core import Check, Failure, Mistake, Question, memo
 from .probe import attempt, close, fmt, vec
 from .rayprobe import (
@@ -19,7 +20,7 @@ from .rayprobe import (
     offsets,
     over_keys,
     ray_parts,
-    test_keys,
+    probe_keys,
     uniform_chi2,
 )
 
@@ -27,7 +28,7 @@ EXERCISE = "04-get-ray"
 UNIFORM_SD = 12**-0.5  # the standard deviation of a uniform offset in [-0.5, 0.5)
 
 
-def test_camera(**kw):
+def probe_camera(**kw):
     settings = {
         "image_width": 8, "image_height": 6, "vfov": 40.0, "lookfrom": (-2.0, 2.0, 1.0),
         "lookat": (0.0, 0.0, -1.0), "focus_dist": 3.4,
@@ -44,7 +45,7 @@ def _squares(fn, count=SAMPLES, seed=41):
 
 
 def _draw_squares(fn, count, seed):
-    drawn = over_keys(lambda k: jnp.asarray(fn(k)), test_keys(count, seed))
+    drawn = over_keys(fn, probe_keys(count, seed))
     return vec(drawn, "sample_square(key)", size=2)
 
 
@@ -116,11 +117,11 @@ def _one(fn, camera, key, i, j):
 
 
 def check_ray_shape(fn):
-    _one(fn, test_camera(), jax.random.key(3), 2, 1)
+    _one(fn, probe_camera(), jax.random.key(3), 2, 1)
 
 
 def check_ray_origin(fn):
-    camera = test_camera()
+    camera = probe_camera()
     origin, _ = _one(fn, camera, jax.random.key(4), 2, 1)
     if not close(origin, camera.center):
         raise Failure(
@@ -130,14 +131,14 @@ def check_ray_origin(fn):
 
 def _through_pixel(fn, camera, i, j, seed):
     def compute():
-        origin, direction = many_rays(fn, camera, test_keys(SAMPLES, seed), i, j)
+        origin, direction = many_rays(fn, camera, probe_keys(SAMPLES, seed), i, j)
         return offsets(camera, origin, direction, i, j)
 
     return memo(("pixel", fn, camera.image_width, camera.image_height, i, j, seed), compute)
 
 
 def check_ray_pixel(fn):
-    camera = test_camera()
+    camera = probe_camera()
     for i, j in ((2, 1), (7, 0), (0, 5)):
         dx, dy = _through_pixel(fn, camera, i, j, seed=5 + i)
         if not inside_pixel(dx, dy):
@@ -149,7 +150,7 @@ def check_ray_pixel(fn):
 
 
 def check_ray_jitter(fn):
-    camera = test_camera()
+    camera = probe_camera()
     dx, dy = _through_pixel(fn, camera, 3, 2, seed=6)
     for name, d in (("across", dx), ("down", dy)):
         if np.ptp(d) < 0.5:
@@ -165,7 +166,7 @@ def check_ray_jitter(fn):
 
 
 def check_ray_keys(fn):
-    camera = test_camera()
+    camera = probe_camera()
     expect_deterministic(
         lambda k: _one(fn, camera, k, 1, 1)[1], 7,
         "the same key should give the same ray",
@@ -174,11 +175,13 @@ def check_ray_keys(fn):
 
 
 def check_ray_jit(fn):
-    camera = test_camera(image_width=5, image_height=3, lookfrom=(1.0, 0.5, 4.0), vfov=70.0)
+    camera = probe_camera(image_width=5, image_height=3, lookfrom=(1.0, 0.5, 4.0), vfov=70.0)
     try:
-        ray = jax.jit(fn)(camera, jax.random.key(8), jnp.int32(4), jnp.int32(2))
-    except Exception as err:
-        raise Failure(f"get_ray should work under jax.jit ({type(err).__name__})") from err
+        ray = fn.jit(camera, jax.random.key(8), jnp.int32(4), jnp.int32(2))
+    except StudentError as err:
+        if err.type_name == "NotImplementedError":
+            raise
+        raise Failure(f"get_ray should work under jax.jit ({err.type_name})") from err
     origin, direction = ray_parts(ray)
     dx, dy = offsets(camera, origin, direction, 4, 2)
     if not inside_pixel(dx, dy):
@@ -186,18 +189,18 @@ def check_ray_jit(fn):
 
 
 def check_ray_other_camera(fn):
-    camera = test_camera(
+    camera = probe_camera(
         image_width=11, image_height=4, lookfrom=(5.0, -1.0, 2.0), lookat=(0.0, 0.5, 0.0),
         vup=(0.2, 1.0, 0.1), vfov=100.0,
     )  # fmt: skip
-    origin, direction = many_rays(fn, camera, test_keys(300, 70), 10, 3)
+    origin, direction = many_rays(fn, camera, probe_keys(300, 70), 10, 3)
     dx, dy = offsets(camera, origin, direction, 10, 3)
     if not (inside_pixel(dx, dy) and close(origin, np.broadcast_to(camera.center, origin.shape))):
         raise Failure("wrong rays for another camera")
 
 
 def _mean_offset(fn):
-    got = attempt(_through_pixel, fn, test_camera(), 3, 2, 6)
+    got = attempt(_through_pixel, fn, probe_camera(), 3, 2, 6)
     return None if got is None else (np.nanmean(got[0]), np.nanmean(got[1]), np.ptp(got[0]))
 
 
@@ -212,7 +215,7 @@ def ray_no_jitter(fn):
 
 
 def ij_swapped(fn):
-    camera = test_camera()
+    camera = probe_camera()
     got = attempt(_one, fn, camera, jax.random.key(10), 4, 1)
     if got is None:
         return False
@@ -221,7 +224,7 @@ def ij_swapped(fn):
 
 
 def direction_from_origin(fn):
-    camera = test_camera()
+    camera = probe_camera()
     got = attempt(_one, fn, camera, jax.random.key(11), 2, 1)
     if got is None:
         return False
@@ -278,11 +281,11 @@ def _trace_image(fn, camera, seed, spp):
 
 
 def check_image_shape(fn):
-    _image_rays(fn, test_camera(), 13, 4)
+    _image_rays(fn, probe_camera(), 13, 4)
 
 
 def check_image_pixels(fn):
-    dx, dy = _image_rays(fn, test_camera(), 13, 4)
+    dx, dy = _image_rays(fn, probe_camera(), 13, 4)
     if not inside_pixel(dx, dy):
         bad = np.argwhere(~((np.abs(dx) <= 0.501) & (np.abs(dy) <= 0.501)))[0]
         raise Failure(f"ray [row {bad[0]}, column {bad[1]}, sample {bad[2]}] misses its pixel")
@@ -299,33 +302,33 @@ def _pixels_repeat(dx, dy):
 
 
 def check_image_samples_differ(fn):
-    dx, dy = _image_rays(fn, test_camera(), 13, 4)
+    dx, dy = _image_rays(fn, probe_camera(), 13, 4)
     if _samples_repeat(dx, dy):
         raise Failure("all samples of a pixel are the same ray")
 
 
 def check_image_pixels_differ(fn):
-    dx, dy = _image_rays(fn, test_camera(), 13, 4)
+    dx, dy = _image_rays(fn, probe_camera(), 13, 4)
     if _pixels_repeat(dx, dy):
         raise Failure("every pixel has the same jitter pattern")
 
 
 def check_image_keys(fn):
-    a = _trace_image(fn, test_camera(), 16, 2)
-    b = _trace_image(fn, test_camera(), 16, 2)
+    a = _trace_image(fn, probe_camera(), 16, 2)
+    b = _trace_image(fn, probe_camera(), 16, 2)
     if not (np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])):
         raise Failure("the same key should give the same rays")
 
 
 def check_image_uniform(fn):
-    dx, dy = _image_rays(fn, test_camera(image_width=20, image_height=10), 17, 10)
+    dx, dy = _image_rays(fn, probe_camera(image_width=20, image_height=10), 17, 10)
     for d in (dx.ravel(), dy.ravel()):
         if uniform_chi2(d, -0.5, 0.5) > CHI2_LIMIT_9DOF:
             raise Failure("the jitter over the image is not uniform over the pixel")
 
 
 def _image_offsets(fn):
-    return attempt(_image_rays, fn, test_camera(), 13, 4)
+    return attempt(_image_rays, fn, probe_camera(), 13, 4)
 
 
 def key_per_sample_reused(fn):
@@ -339,7 +342,7 @@ def key_per_pixel_reused(fn):
 
 
 def image_axes(fn):
-    camera = test_camera()
+    camera = probe_camera()
     try:
         ray = fn(camera, jax.random.key(19), 3)
         shape = np.shape(ray_parts(ray)[1])

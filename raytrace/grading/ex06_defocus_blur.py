@@ -10,7 +10,7 @@ import numpy as np
 
 from .core import Check, Failure, Mistake, Question, memo
 from .ex01_camera_basis import reference as basis
-from .ex04_get_ray import test_camera
+from .ex04_get_ray import probe_camera
 from .probe import attempt, close, expect_close, fmt, parts, vec
 from .rayprobe import (
     SAMPLES,
@@ -20,7 +20,7 @@ from .rayprobe import (
     mean_tolerance,
     offsets,
     ray_parts,
-    test_keys,
+    probe_keys,
 )
 
 EXERCISE = "06-defocus-blur"
@@ -102,7 +102,7 @@ def disk_no_focus(fn):
 
 
 def lens_camera(**kw):
-    return test_camera(defocus_angle=kw.pop("defocus_angle", 10.0), **kw)
+    return probe_camera(defocus_angle=kw.pop("defocus_angle", 10.0), **kw)
 
 
 def _lens_rays(fn, camera, i, j, seed, count=SAMPLES):
@@ -111,7 +111,7 @@ def _lens_rays(fn, camera, i, j, seed, count=SAMPLES):
 
 
 def _trace_lens(fn, camera, i, j, seed, count):
-    origin, direction = many_rays(fn, camera, test_keys(count, seed), i, j)
+    origin, direction = many_rays(fn, camera, probe_keys(count, seed), i, j)
     cam = jax.tree.map(lambda x: np.asarray(x, np.float64), camera)
     radius = np.linalg.norm(cam.defocus_disk_u)
     local = origin - cam.center

@@ -30,25 +30,20 @@ def ray_parts(ray, name: str = "the ray"):
     return origin, direction
 
 
-def test_keys(count: int, seed: int) -> jax.Array:
+def probe_keys(count: int, seed: int) -> jax.Array:
     return jax.random.split(jax.random.key(seed), count)
 
 
-def over_keys(f, keys, loop_limit: int = 300):
-    """``f(key)`` for every key, stacked: ``vmap`` when the function allows it (it should: it is
-    pure JAX), else a Python loop over the first ``loop_limit`` keys."""
-    try:
-        return jax.vmap(f)(keys)
-    except Failure:
-        raise
-    except Exception:  # noqa: BLE001 - not vmappable: fall back to calling it one key at a time
-        outs = [f(k) for k in keys[:loop_limit]]
-        return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *outs)
+def over_keys(fn, keys, *, before: tuple = (), after: tuple = ()):
+    """``fn(*before, key, *after)`` for every key, stacked: vmapped over the keys when the function
+    allows it (it should: it is pure JAX), else called for the first few keys one at a time."""
+    axes = (None,) * len(before) + (0,) + (None,) * len(after)
+    return fn.over(axes, *before, keys, *after)
 
 
 def many_rays(fn, camera, keys, i, j):
     """``fn(camera, key, i, j)`` for every key, as float64 ``(origins, directions)``."""
-    return ray_parts(over_keys(lambda k: ray_fields(fn(camera, k, i, j)), keys))
+    return ray_parts(over_keys(fn, keys, before=(camera,), after=(i, j)))
 
 
 def expect_deterministic(answer, seed: int, same: str, different: str) -> None:
