@@ -22,6 +22,7 @@ import jax
 from . import __version__
 from .batch import cameras_from_json, orbit_cameras, render_batch_with_stats, write_frames
 from .cache import enable_compilation_cache
+from .files import write_atomic
 from .image import save_linear, save_png
 from .render import Progress, render_with_stats
 from .scene import (
@@ -31,7 +32,6 @@ from .scene import (
     SceneError,
     builtin_scene,
     load_scene,
-    write_atomic,
 )
 
 PRECISIONS = ("float32", "float64")
@@ -195,20 +195,41 @@ def _add_grade_parser(commands) -> _Parser:
         "OUT/summary.csv and OUT/summary.json for the class. A notebook that fails, hangs or "
         "misbehaves loses the points of what it broke and never stops the batch.",
     )
-    grade.add_argument("submissions", nargs="+", metavar="SUBMISSION", help="notebooks or folders")
+    grade.add_argument("submissions", nargs="*", metavar="SUBMISSION", help="notebooks or folders")
     grade.add_argument("--json", metavar="FILE", help="also write the class summary JSON here")
     grade.add_argument("--csv", metavar="FILE", help="also write the class summary CSV here")
     grade.add_argument("--out", metavar="DIR", default="grades", help="output folder (grades)")
     grade.add_argument(
-        "--timeout", metavar="SECONDS", default="60", help="time limit of each cell and check (60)"
+        "--timeout", metavar="SECONDS", default="60", help="time limit of each cell and call (60)"
     )
     grade.add_argument(
-        "--memory", metavar="MB", default="3072", help="memory limit of each kernel (3072 MB)"
-    )
+        "--memory", metavar="MB", default="3072",
+        help="memory limit of each submission's processes together (3072 MB)",
+    )  # fmt: skip
+    grade.add_argument(
+        "--submission-timeout", metavar="SECONDS", default="900",
+        help="the most one submission may take, cells and checks together (900)",
+    )  # fmt: skip
     grade.add_argument("--jobs", metavar="N", default="2", help="notebooks graded at once (2)")
     grade.add_argument(
-        "--exercise", metavar="NAME", help="the exercise, for notebooks that do not say (01..06)"
+        "--exercise", metavar="NAME", help="the exercise (01..06); wins over the notebooks' own"
     )
+    grade.add_argument(
+        "--roster", metavar="FILE.csv", help="CSV of 'pattern,student_id': who handed in what"
+    )
+    grade.add_argument(
+        "--resume", action="store_true",
+        help="keep the results already in OUT for submissions whose content has not changed",
+    )  # fmt: skip
+    grade.add_argument(
+        "--no-sandbox", action="store_true",
+        help="run submissions without a sandbox (where none is possible; see the README)",
+    )  # fmt: skip
+    grade.add_argument(
+        "--gradescope", action="store_true",
+        help="inside Gradescope's container: grade /autograder/submission (or SUBMISSION) and "
+        "write results.json to /autograder/results (or --out)",
+    )  # fmt: skip
     grade.set_defaults(func=_grade)
     return grade
 
@@ -665,11 +686,14 @@ def _grade(args: argparse.Namespace) -> int:
             f"grading needs {', '.join(missing)}: run 'sh bootstrap.sh test' "
             "or pip install 'raytrace[grade]'"
         )
-    from .grading import grader, registry
+    from .grading import batch, grader, registry, reports, sandbox, submissions
 
     timeout = _number("--timeout", args.timeout)
     if not timeout > 0:
         raise UsageError(f"--timeout: expected a number of seconds > 0, got {args.timeout!r}")
+    budget = _number("--submission-timeout", args.submission_timeout)
+    if not budget >= timeout:
+        raise UsageError(f"--submission-timeout: expected at least --timeout, got {budget!r}")
     memory = _whole("--memory", args.memory)
     if memory < 256:
         raise UsageError(f"--memory: expected at least 256 (MB), got {args.memory!r}")
@@ -682,8 +706,21 @@ def _grade(args: argparse.Namespace) -> int:
             exercise = registry.exercise(args.exercise)[0].exercise
         except KeyError as err:
             raise UsageError(f"--exercise: {err.args[0]}") from None
+    options = grader.Options(
+        exercise=exercise, timeout=timeout, submission_seconds=budget,
+        limits=sandbox.Limits(memory_mb=int(memory)),
+    )  # fmt: skip
+    if args.gradescope:  # the platform's container is the sandbox
+        options.sandbox = None
+        source = Path(args.submissions[0]) if args.submissions else Path("/autograder/submission")
+        out = Path(args.out if args.out != "grades" else "/autograder/results")
+        sub = batch.grade_gradescope(source, out / "results.json", options)
+        print(reports.feedback_text(sub))
+        return 0
+    if not args.submissions:
+        raise UsageError("give the notebooks or folders to grade")
     for name in args.submissions:
-        if not Path(name).exists():
+        if not Path(name).exists() and not Path(name).is_symlink():
             raise UsageError(f"{name!r}: no such notebook or folder")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -691,26 +728,36 @@ def _grade(args: argparse.Namespace) -> int:
     for flag, value in (("--json", args.json), ("--csv", args.csv)):
         if value:
             _check_output(flag, Path(value))
-    paths = grader.find_notebooks(args.submissions)
-    if not paths:
+    roster = Path(args.roster) if args.roster else None
+    if roster is not None:
+        try:
+            submissions.read_roster(roster)
+        except (OSError, submissions.RosterError) as err:
+            raise UsageError(f"--roster: {err}") from None
+    if args.no_sandbox:
+        options.sandbox = None
+    else:
+        kind, why = sandbox.available()
+        if kind is None:
+            raise UsageError(f"no sandbox for the submissions: {why}; --no-sandbox grades without")
+        options.sandbox = kind
+    if not submissions.find(args.submissions):
         raise UsageError(f"no notebooks (*.ipynb) in {', '.join(args.submissions)}")
 
     def progress(done: int, total: int, sub) -> None:
-        print(f"grade: [{done}/{total}] {sub.path} {sub.score}/{sub.max_score} ({sub.seconds:.1f} s)",
+        score = f"{sub.score}/{sub.max_score}" if sub.status == "graded" else sub.status
+        print(f"grade: [{done}/{total}] {sub.name} {score} ({sub.seconds:.1f} s)",
               file=sys.stderr, flush=True)  # fmt: skip
 
-    t0 = time.perf_counter()
-    subs = grader.grade_all(
-        paths, exercise=exercise, timeout=timeout, memory_mb=int(memory), jobs=int(jobs),
-        progress=progress,
+    subs, written = batch.grade_folder(
+        args.submissions, out, options, jobs=int(jobs), roster=roster, resume=args.resume,
+        json_path=Path(args.json) if args.json else None,
+        csv_path=Path(args.csv) if args.csv else None, progress=progress,
     )  # fmt: skip
-    written = grader.write_reports(
-        subs, out, Path(args.json) if args.json else None, Path(args.csv) if args.csv else None
-    )
-    print(grader.class_table(subs))
-    print(f"graded {len(subs)} in {time.perf_counter() - t0:.1f} s; wrote "
-          f"{written['feedback']}/, {written['csv']}, {written['json']}")  # fmt: skip
-    return 0
+    print(reports.class_table(subs))
+    print(f"graded {len(subs)} in {written['seconds']:.1f} s; wrote "
+          f"{written['feedback']}/, {written['csv']}, {written['json']}, {written['canvas']}")  # fmt: skip
+    return 1 if any(s.status == "error" for s in subs) else 0
 
 
 def _exercises(args: argparse.Namespace) -> int:

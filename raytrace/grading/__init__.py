@@ -7,12 +7,12 @@ In a notebook, after the cell that defines ``camera_basis``::
 
 prints every check, passed or failed, the points, and a hint when the answer behaves like a known
 mistake. ``raytrace grade`` runs the same checks (``run_question``) on a whole folder of
-submissions, so a student's notebook and the instructor's table show the same score.
+submissions, so a student's notebook and the instructor's table show the same score; there the
+student's functions run in a sandboxed kernel and every check is computed by the grader.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from typing import Any
 
@@ -59,13 +59,6 @@ def score(exercise_name: str, namespace: dict) -> None:
     print(f"Total: {total} / {best} points")
 
 
-def report(exercise_name: str, namespace: dict, marker: str) -> None:
-    """Score every question of an exercise from a notebook's namespace and print the result as
-    one JSON line after ``marker`` (the grader's last cell; the marker is a secret per run)."""
-    results = [r.to_dict() for r in run_exercise(exercise_name, namespace)]
-    print(marker + json.dumps(results), flush=True)
-
-
 __all__ = [
     "EXERCISES",
     "QUESTIONS",
@@ -78,7 +71,6 @@ __all__ = [
     "exercise",
     "grading",
     "question",
-    "report",
     "run_exercise",
     "run_question",
     "score",

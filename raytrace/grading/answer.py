@@ -3,7 +3,7 @@
 A check never holds the student's function itself. It holds an :class:`Answer`, which runs the
 function somewhere and hands back only plain data (:mod:`.plain`): in the notebook's own check
 cell the function runs right there (:func:`local`); in the batch grader it runs in the student's
-sandboxed kernel and the grader's own process compares what came back (``grader.RemoteAnswer``).
+sandboxed kernel and the grader's own process compares what came back (``grader.Session``).
 Either way the same :func:`execute` runs it, so a check cell and the grader give the same score.
 
 Three ways to run it, because a check may need them and a remote function cannot be transformed:

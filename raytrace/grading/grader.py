@@ -1,20 +1,22 @@
 """The batch grader behind ``raytrace grade``: a folder of submissions in, scores and feedback out.
 
-Each submission is copied alone into a fresh folder and run by ``worker`` in its own process and
-kernel, under a memory limit and per-cell time limits, two or more at a time. Whatever one
-notebook does (raise, hang, print megabytes, delete files, never define the function) costs it
-the points of what it broke and cannot stop the batch: a worker that dies or runs past the
-backstop is scored from the registry with zero for what it never reported.
+The grader decides every point itself. Each submission's cells run in its own kernel, inside a
+sandbox (``sandbox.py``), driven by ``worker``. The grader then calls the student's functions
+there, on inputs it chooses (the hidden checks' fresh for every run), reads back plain values and
+computes every check in this process with ``run_question``, the same code as the notebook's check
+cells. Nothing a notebook prints, writes, patches or forges can earn more than its answers earn.
+
+Failures are told apart. What the submission does (raise, hang, exit, kill its kernel, flood
+output, use too much memory) costs the points of what it broke. What fails on the grader's side
+(a sandbox or kernel that does not start, before any student code has run) is retried, and
+reported as ``not graded: REASON`` with status ``error``, never as the student's zero.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
-import os
-import re
+import queue
 import secrets
 import shutil
 import subprocess
@@ -23,255 +25,318 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from ..scene import write_atomic
-from .core import feedback, run_question
-from .registry import EXERCISES
+from . import answer, plain, sandbox, submissions
+from .core import run_question, short
+from .notebooks import written_answers
 from .registry import exercise as exercise_questions
+
+TRIES = 3  # a submission whose sandbox or kernel fails to start is tried this many times
+STARTUP_SECONDS = 180.0  # for the sandbox and kernel to come up, before any student code runs
+LINE_LIMIT = 80 * 2**20  # the longest line a worker may send
+
+
+class GraderFailure(Exception):
+    """Something on the grader's side failed before the student's code ran: try again."""
+
+
+@dataclasses.dataclass
+class Options:
+    exercise: str | None = None
+    timeout: float = 60.0  # per cell and per call
+    limits: sandbox.Limits = dataclasses.field(default_factory=sandbox.Limits)
+    sandbox: str | None = "bwrap"  # "bwrap", "unshare", or None (--no-sandbox)
+    submission_seconds: float = 900.0  # the most one submission may take, all in
+    worker: list[str] | None = None  # the worker's command (tests swap in a hostile one)
 
 
 @dataclasses.dataclass
 class Submission:
-    path: Path
+    name: str  # relative to the submissions folder
+    student: str
     exercise: str | None
+    status: str  # "graded", "refused" (not read: a link, not a notebook) or "error" (ours)
     score: int
     max_score: int
     questions: list[dict]
-    cell_errors: list[dict]
-    events: list[str]
-    seconds: float
+    cell_errors: list[dict] = dataclasses.field(default_factory=list)
+    notes: list[str] = dataclasses.field(default_factory=list)  # the grader's own words
+    answers: dict[str, str] = dataclasses.field(default_factory=dict)  # written answers
+    seconds: float = 0.0
+    sha256: str = ""
+    path: str = ""
 
     def to_dict(self) -> dict:
-        return {
-            "path": str(self.path),
-            "exercise": self.exercise,
-            "score": self.score,
-            "max_score": self.max_score,
-            "questions": self.questions,
-            "cell_errors": self.cell_errors,
-            "events": self.events,
-            "seconds": self.seconds,
-        }
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Submission:
+        fields = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in fields})
 
 
-def find_notebooks(paths) -> list[Path]:
-    """The ``.ipynb`` files named, and those inside named folders (checkpoints skipped)."""
-    found = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            found += sorted(q for q in p.rglob("*.ipynb") if ".ipynb_checkpoints" not in q.parts)
-        else:
-            found.append(p)
-    return found
+# --- the grader's side of the conversation --------------------------------------------------------
 
 
-def detect_exercise(path: Path, default: str | None = None) -> str | None:
-    """The exercise a notebook answers: its metadata, else its file name, else ``default``."""
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8")).get("metadata", {})
-        name = meta.get("raytrace", {}).get("exercise")
-        if name in EXERCISES:
-            return name
-    except (OSError, ValueError, AttributeError):
-        pass
-    stem = path.stem.lower()
-    for name in EXERCISES:
-        if name in stem:
-            return name
-    match = re.match(r"^(?:ex(?:ercise)?[-_ ]?)?0?([1-9])(?:\D|$)", stem)
-    if match:
-        for name in EXERCISES:
-            if int(name[:2]) == int(match.group(1)):
-                return name
-    return default
+class Session:
+    """One submission's sandboxed worker: start it, read its lines, ask it to run functions."""
 
-
-def _empty_questions(exercise: str | None, note: str) -> list[dict]:
-    """Zero for every question of ``exercise``, in the same shape as a graded one."""
-    if exercise is None:
-        return []
-    return [{**run_question(q, None).to_dict(), "note": note} for q in exercise_questions(exercise)]
-
-
-def grade_one(path: Path, exercise: str | None, timeout: float, memory_mb: int) -> Submission:
-    t0 = time.perf_counter()
-    if exercise is None:
-        return Submission(
-            path, None, 0, 0, [], [],
-            ["cannot tell which exercise this is: pass --exercise"], 0.0,
+    def __init__(self, notebook: Path, scratch: Path, options: Options):
+        self.options = options
+        self.deadline = time.monotonic() + options.submission_seconds
+        inner_notebook = "/grader/submission.ipynb" if options.sandbox else str(notebook)
+        folder = "/tmp/raytrace" if options.sandbox else str(scratch / "inside")
+        argv = options.worker or [sys.executable, "-m", "raytrace.grading.worker"]
+        argv = [*argv, inner_notebook, folder, "--timeout", str(options.timeout),
+                *sandbox.limit_arguments(options.limits)]  # fmt: skip
+        self.log_path = scratch / "worker.log"
+        self.log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(
+            sandbox.command(argv, notebook, options.sandbox),
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, cwd=scratch,
+            start_new_session=True,
         )  # fmt: skip
-    questions_max = sum(q.max_points for q in exercise_questions(exercise))
-    with tempfile.TemporaryDirectory(prefix="raytrace-grade-") as tmp:
-        work = Path(tmp) / "work"
-        work.mkdir()
-        copy = work / "submission.ipynb"
-        result_file = Path(tmp) / "result.json"
+        self.watchdog = sandbox.Watchdog(self.proc, options.limits)
+        self.watchdog.start()
+        self.lines: queue.Queue = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+        self.next_id = 0
+        self.lost: str | None = None  # why the worker stopped answering
+
+    def _read(self):
         try:
-            shutil.copyfile(path, copy)
-        except OSError as err:
-            return Submission(path, exercise, 0, questions_max, _empty_questions(exercise, "not read"),
-                              [], [f"cannot read the notebook: {err}"], 0.0)  # fmt: skip
-        grade_timeout = max(120.0, 4 * timeout)
-        backstop = 12 * timeout + grade_timeout + 60
-        cmd = [
-            sys.executable, "-m", "raytrace.grading.worker", str(copy), exercise, str(result_file),
-            "--timeout", str(timeout), "--grade-timeout", str(grade_timeout),
-            "--memory-mb", str(memory_mb),
-        ]  # fmt: skip
-        log = Path(tmp) / "worker.log"
-        events = []
-        # A secret only this process and the worker know (given on stdin, which the notebook
-        # cannot read back): a result file the notebook forged in the scratch folder lacks it.
-        token = secrets.token_hex(16)
-        with open(log, "wb") as err_out:
-            proc = subprocess.Popen(
-                cmd, cwd=work, stdin=subprocess.PIPE, stdout=err_out, stderr=err_out,
-                start_new_session=True,
-            )  # fmt: skip
+            while True:
+                line = self.proc.stdout.readline(LINE_LIMIT)
+                if not line:
+                    break
+                if not line.endswith(b"\n"):
+                    self.lines.put(("overflow", None))
+                    break
+                try:
+                    self.lines.put(("line", json.loads(line)))
+                except ValueError:
+                    continue
+        finally:
+            self.lines.put(("eof", None))
+
+    def receive(self, seconds: float, want: Callable[[dict], bool]) -> dict | None:
+        """The next message ``want`` accepts within ``seconds``; None when the worker went quiet
+        or away (``lost`` then says which)."""
+        end = min(time.monotonic() + seconds, self.deadline)
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                self.lost = self.lost or (
+                    "the submission used up its time" if time.monotonic() >= self.deadline
+                    else "the notebook's kernel stopped answering"
+                )  # fmt: skip
+                return None
             try:
-                proc.stdin.write(token.encode() + b"\n")
-                proc.stdin.close()
-            except OSError:  # the worker already died; reported below
-                pass
-            try:
-                proc.wait(timeout=backstop)
-            except subprocess.TimeoutExpired:
-                _kill_group(proc)
-                events.append(f"stopped after {backstop:g} s in all")
-        result = None
-        if result_file.exists():
-            try:
-                result = json.loads(result_file.read_text(encoding="utf-8"))
-            except ValueError:
-                result = None
-            if not isinstance(result, dict) or result.get("token") != token:
-                result = None
-                events.append("a results file not written by the grader was ignored")
-        if result is None:
-            tail = log.read_text(encoding="utf-8", errors="replace")[-400:] if log.exists() else ""
-            events.append(
-                "the grader's worker did not finish" + (f": {tail.strip()}" if tail.strip() else "")
-            )
-            result = {"questions": None, "cell_errors": [], "events": [], "seconds": 0.0}
-    questions = result["questions"]
-    events = result["events"] + events
-    if questions is None:
-        questions = _empty_questions(exercise, "not graded: the notebook never reached the end")
-        events.append("no scores came back from the kernel")
-    score = sum(q["points"] for q in questions)
+                kind, message = self.lines.get(timeout=left)
+            except queue.Empty:
+                continue
+            if kind != "line":
+                self.lost = self.lost or "the notebook's kernel stopped answering"
+                return None
+            if isinstance(message, dict) and want(message):
+                return message
+
+    def request(self, name: str, op: str, args: tuple, axes, limit: int) -> dict:
+        if self.lost:
+            return {"error": {"type": "TimedOut", "message": self.lost}}
+        self.next_id += 1
+        ident = self.next_id
+        seconds = self.options.timeout
+        message = {"id": ident, "op": op, "name": name, "args": plain.encode(args),
+                   "axes": axes, "limit": limit, "seconds": seconds}  # fmt: skip
+        try:
+            self.proc.stdin.write((json.dumps(message) + "\n").encode())
+            self.proc.stdin.flush()
+        except OSError:
+            self.lost = "the notebook's kernel stopped answering"
+            return {"error": {"type": "TimedOut", "message": self.lost}}
+        got = self.receive(seconds + 30, lambda m: m.get("id") == ident)
+        if got is None:
+            return {"error": {"type": "TimedOut", "message": self.lost}}
+        return got.get("reply")
+
+    def answer(self, name: str) -> answer.Answer:
+        def runner(op, args, axes, limit):
+            return answer.reply_value(self.request(name, op, args, axes, limit))
+
+        return answer.Answer(name, runner)
+
+    def close(self) -> list[str]:
+        try:
+            self.proc.stdin.write(b'{"op": "bye"}\n')
+            self.proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            pass
+        sandbox.kill_tree(self.proc)
+        self.watchdog.stop()
+        self.log.close()
+        return self.watchdog.events
+
+    def log_tail(self) -> str:
+        try:
+            text = self.log_path.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return ""
+        lines = [line for line in text.splitlines() if line.strip()]
+        return short(lines[-1], 200) if lines else ""
+
+
+def _cells_report(message: dict) -> tuple[list[dict], list[str]]:
+    """The worker's account of the cells, kept only as far as it is well formed (it is shown to
+    the student as what their cells did; no point depends on it)."""
+    errors, notes = [], []
+    for e in message.get("cell_errors") or []:
+        if isinstance(e, dict) and isinstance(e.get("cell"), int) and isinstance(e.get("error"), str):
+            errors.append({"cell": e["cell"], "error": short(e["error"])})
+    for n in message.get("events") or []:
+        if isinstance(n, str):
+            notes.append(short(n))
+    return errors[:50], notes[:20]
+
+
+def _run(data: bytes, exercise: str, options: Options):
+    """``(questions, cell_errors, notes)`` for one notebook; :class:`GraderFailure` when the
+    sandbox or kernel did not come up."""
+    scratch = Path(tempfile.mkdtemp(prefix="raytrace-grade-"))
+    try:
+        notebook = scratch / "submission.ipynb"
+        notebook.write_bytes(data)
+        notebook.chmod(0o644)
+        session = Session(notebook, scratch, options)
+        try:
+            hello = session.receive(STARTUP_SECONDS, lambda m: m.get("event") == "kernel")
+            if hello is None:
+                session.close()
+                raise GraderFailure(
+                    "the sandbox or its kernel did not start"
+                    + (f" ({session.log_tail()})" if session.log_tail() else "")
+                )
+            cells = [c for c in json.loads(data).get("cells", []) if c.get("cell_type") == "code"]
+            budget = (len(cells) + 3) * (options.timeout + 10) + 120
+            report = session.receive(budget, lambda m: m.get("event") == "cells")
+            cell_errors, notes = _cells_report(report or {})
+            if report is None:
+                notes.append(f"the notebook never finished running its cells: {session.lost}")
+            questions = []
+            for q in exercise_questions(exercise):
+                result = run_question(q, session.answer(q.name), seconds_per_check=None,
+                                      seed=secrets.randbelow(2**31))  # fmt: skip
+                questions.append(result.to_dict())
+            if session.lost and report is not None:
+                notes.append(session.lost)
+        finally:
+            notes_from_watchdog = session.close()
+        return questions, cell_errors, notes + notes_from_watchdog
+    finally:
+        _remove(scratch)
+
+
+def _remove(path: Path) -> None:
+    """Delete a scratch folder however deep the notebook nested folders in it."""
+    if sys.platform.startswith(("linux", "darwin")):
+        subprocess.run(["rm", "-rf", "--", str(path)], check=False, capture_output=True)
+    else:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def grade_one(entry: submissions.Entry, student: str, options: Options) -> Submission:
+    """One submission, start to end; never raises for anything the submission does."""
+    t0 = time.perf_counter()
+    base = dict(name=entry.name, student=student, path=str(entry.path))
+    try:
+        data = submissions.read(entry.path)
+        nb = submissions.parse(data)
+    except submissions.Refused as err:
+        return Submission(**base, exercise=options.exercise, status="refused", score=0,
+                          max_score=_max(options.exercise), questions=[],
+                          notes=[f"not graded: {err}"])  # fmt: skip
+    exercise, notes = submissions.exercise_of(nb, entry, options.exercise)
+    written = written_answers(nb)
+    if exercise is None:
+        return Submission(**base, exercise=None, status="error", score=0, max_score=0,
+                          questions=[], answers=written, sha256=submissions.digest(data),
+                          notes=["not graded: cannot tell which exercise this is; pass --exercise"])  # fmt: skip
+    failures = []
+    for _ in range(TRIES):
+        try:
+            questions, cell_errors, run_notes = _run(data, exercise, options)
+            break
+        except GraderFailure as err:
+            failures.append(str(err))
+    else:
+        return Submission(**base, exercise=exercise, status="error", score=0,
+                          max_score=_max(exercise), questions=[], answers=written,
+                          sha256=submissions.digest(data),
+                          notes=[f"not graded: {failures[-1]} (tried {TRIES} times)"],
+                          seconds=round(time.perf_counter() - t0, 2))  # fmt: skip
+    if failures:
+        notes.append(f"graded on try {len(failures) + 1}: {failures[0]}")
     return Submission(
-        path, exercise, score, questions_max, questions, result["cell_errors"], events,
-        round(time.perf_counter() - t0, 2),
+        **base, exercise=exercise, status="graded",
+        score=sum(q["points"] for q in questions), max_score=_max(exercise),
+        questions=questions, cell_errors=cell_errors, notes=notes + run_notes, answers=written,
+        seconds=round(time.perf_counter() - t0, 2), sha256=submissions.digest(data),
     )  # fmt: skip
 
 
-def _kill_group(proc: subprocess.Popen) -> None:
-    import signal
-
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)  # the worker and whatever it started
-    except (AttributeError, ProcessLookupError, PermissionError):  # no process groups (Windows)
-        proc.kill()
-    proc.wait()
+def _max(exercise: str | None) -> int:
+    return sum(q.max_points for q in exercise_questions(exercise)) if exercise else 0
 
 
 def grade_all(
-    paths: list[Path],
+    entries: list[submissions.Entry],
+    options: Options,
     *,
-    exercise: str | None = None,
-    timeout: float = 60.0,
-    memory_mb: int = 3072,
-    jobs: int | None = None,
-    progress: Callable[[int, int, Submission], None] | None = None,
+    students: list[str] | None = None,
+    jobs: int = 2,
+    done: dict[str, Submission] | None = None,
+    on_result: Callable[[int, int, Submission], None] | None = None,
 ) -> list[Submission]:
-    """Grade every notebook, ``jobs`` at a time; results in the order of ``paths``."""
-    jobs = jobs or max(1, min(4, os.cpu_count() or 1))
+    """Grade every submission, ``jobs`` at a time, in the order given. ``done`` maps a content
+    key (see :func:`resume_key`) to a result already graded, which is kept instead of regrading.
+    ``on_result`` is called (in one thread at a time) as each one finishes."""
+    students = students or [submissions.student_of(e, None) for e in entries]
     results: dict[int, Submission] = {}
     lock = threading.Lock()
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        futures = {
-            pool.submit(grade_one, p, detect_exercise(p, exercise), timeout, memory_mb): n
-            for n, p in enumerate(paths)
-        }
-        for future in as_completed(futures):
-            n = futures[future]
-            results[n] = future.result()
-            with lock:
-                if progress:
-                    progress(len(results), len(paths), results[n])
-    return [results[n] for n in range(len(paths))]
+
+    def work(n: int) -> None:
+        entry, student = entries[n], students[n]
+        previous = _previous(entry, options, done)
+        sub = previous or grade_one(entry, student, options)
+        sub.name, sub.student, sub.path = entry.name, student, str(entry.path)
+        with lock:
+            results[n] = sub
+            if on_result:
+                on_result(len(results), len(entries), sub)
+
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        for future in [pool.submit(work, n) for n in range(len(entries))]:
+            future.result()
+    return [results[n] for n in range(len(entries))]
 
 
-# --- what the instructor gets ----------------------------------------------------------------------
+def resume_key(sha256: str, exercise: str | None) -> str:
+    return f"{sha256}:{exercise}"
 
 
-def feedback_text(sub: Submission) -> str:
-    """What one student gets: the same feedback as the check cells, then the grader's notes."""
-    title = f"{sub.path.name}: {sub.score} / {sub.max_score} points"
-    lines = [f"{title} ({sub.exercise or 'exercise unknown'})", ""]
-    for q in sub.questions:
-        lines += [feedback(q), ""]
-    if sub.cell_errors:
-        lines.append("Cells that failed:")
-        lines += [f"  cell {e['cell']}: {e['error']}" for e in sub.cell_errors]
-    if sub.events:
-        lines.append("Grader notes:")
-        lines += [f"  {e}" for e in sub.events]
-    return "\n".join(lines).rstrip() + "\n"
-
-
-def summary_csv(subs: list[Submission]) -> str:
-    names = sorted({q["question"] for s in subs for q in s.questions})
-    out = io.StringIO()
-    writer = csv.writer(out)
-    writer.writerow(["path", "exercise", "score", "max_score", *names, "notes"])
-    for s in subs:
-        points = {q["question"]: q["points"] for q in s.questions}
-        writer.writerow([str(s.path), s.exercise or "", s.score, s.max_score,
-                         *(points.get(n, "") for n in names), "; ".join(s.events)])  # fmt: skip
-    return out.getvalue()
-
-
-def summary_json(subs: list[Submission]) -> str:
-    return json.dumps({"submissions": [s.to_dict() for s in subs]}, indent=1) + "\n"
-
-
-def write_reports(subs: list[Submission], out_dir: Path, json_path: Path | None = None,
-                  csv_path: Path | None = None) -> dict[str, Path]:  # fmt: skip
-    """Feedback per student in ``out_dir/feedback``, the class in ``summary.csv``/``.json``;
-    every file written atomically."""
-    out_dir = Path(out_dir)
-    (out_dir / "feedback").mkdir(parents=True, exist_ok=True)
-    used: set[str] = set()
-    for s in subs:
-        name = s.path.stem
-        n = 1
-        while name in used:
-            n += 1
-            name = f"{s.path.stem}-{n}"
-        used.add(name)
-        write_atomic(out_dir / "feedback" / f"{name}.txt", feedback_text(s).encode())
-    written = {"feedback": out_dir / "feedback"}
-    for key, path, text in (
-        ("csv", csv_path or out_dir / "summary.csv", summary_csv(subs)),
-        ("json", json_path or out_dir / "summary.json", summary_json(subs)),
-    ):
-        write_atomic(Path(path), text.encode())
-        written[key] = Path(path)
-    return written
-
-
-def class_table(subs: list[Submission]) -> str:
-    width = max([len(s.path.name) for s in subs] + [10])
-    lines = [f"{'submission':<{width}}  score  notes"]
-    for s in subs:
-        note = "; ".join(s.events)[:60]
-        lines.append(f"{s.path.name:<{width}}  {s.score:>2}/{s.max_score:<2}  {note}")
-    if subs:
-        mean = sum(s.score / s.max_score for s in subs if s.max_score) / max(
-            1, sum(1 for s in subs if s.max_score)
-        )
-        lines.append(f"{len(subs)} submissions, mean {mean:.0%} of the points")
-    return "\n".join(lines)
+def _previous(entry, options, done) -> Submission | None:
+    if not done:
+        return None
+    try:
+        data = submissions.read(entry.path)
+        exercise, _ = submissions.exercise_of(submissions.parse(data), entry, options.exercise)
+    except submissions.Refused:
+        return None
+    sub = done.get(resume_key(submissions.digest(data), exercise))
+    return sub if sub is not None and sub.status == "graded" else None

@@ -1,9 +1,14 @@
 """The student's picture beside the reference's, under each exercise.
 
 Each ``show_*`` builds a camera (or the camera rays) from the student's functions, renders the
-lesson's scene through it, and shows it next to the same scene through the library's camera. A
+lesson's scene through it, and shows it next to the same scene through the library's camera. Where
+a mistake cannot be seen in a render (a jitter half a pixel off, one key for every pixel, lens
+points tied to the jitter) a second row draws what the function did: its sample points inside the
+pixel squares, its rays' origins on the lens, with the measured ranges written under them. The
+practice pictures are the task's own 400 x 225, with the checks' targets drawn over them. A
 function that raises, or returns something unusable, gets a panel that says so instead of a
-picture. Inside the batch grader (``RAYTRACE_GRADING=1``) nothing is rendered.
+picture. Each picture takes a second or two on a laptop (the first one in a notebook also
+compiles the renderer). Inside the batch grader (``RAYTRACE_GRADING=1``) nothing is drawn.
 """
 
 from __future__ import annotations
@@ -24,11 +29,14 @@ from ..trace import ray_color, sample_keys
 from ..world import prepare
 from . import grading
 from .core import short
-from .ex05_practice_camera import IMAGE_HEIGHT, IMAGE_WIDTH, REFERENCE
+from .ex05_practice_camera import BALLS, IMAGE_HEIGHT, IMAGE_WIDTH, REFERENCE
 from .rayprobe import ray_parts
 
-WIDTH, HEIGHT = 160, 90  # small: a picture in a few seconds on a laptop
+WIDTH, HEIGHT = 160, 90  # small: a render in under a second on a laptop
 SAMPLES, DEPTH = 8, 8
+PRACTICE_SAMPLES = 4  # the practice pictures are the task's 400 x 225: fewer samples, same time
+# The jitter panels: a small camera whose pixels are drawn as squares, many samples in each.
+GRID_WIDTH, GRID_HEIGHT, GRID_SAMPLES = 5, 3, 48
 WIDE = {
     "lookfrom": (-2.0, 2.0, 1.0),
     "lookat": (0.0, 0.0, -1.0),
@@ -139,40 +147,194 @@ def library_rays(camera, seed: int = 1, spp: int = SAMPLES):
     return Ray(ray.origin.reshape(h, w, spp, 3), ray.direction.reshape(h, w, spp, 3))
 
 
-def beside(make_student, make_reference, title: str = ""):
-    """Show the student's picture (left) and the reference (right); a failing student function
-    gives a panel with its error. The figure is shown (``plt.show``), not returned, so it
-    appears once."""
+@dataclasses.dataclass(frozen=True)
+class Panel:
+    """What one panel shows: an image (linear RGB) and/or a drawing ``draw(ax)`` made over it,
+    and a measured line written under it."""
+
+    image: np.ndarray | None = None
+    draw: object = None
+    note: str = ""
+
+
+def _show_panel(ax, make, label: str) -> None:
+    ax.set_axis_off()
+    try:
+        got = make()
+        panel = got if isinstance(got, Panel) else Panel(image=got)
+        if panel.image is not None:
+            from ..image import to_uint8
+
+            image = np.asarray(panel.image, np.float64)
+            if image.ndim != 3 or not np.all(np.isfinite(image)):
+                raise ValueError("the picture has NaN or infinite pixels")
+            ax.imshow(to_uint8(image), interpolation="nearest")
+        if panel.draw is not None:
+            panel.draw(ax)
+        ax.set_title(label, fontsize=10)
+        if panel.note:
+            ax.text(0.5, -0.03, panel.note, ha="center", va="top", fontsize=8, wrap=True,
+                    transform=ax.transAxes)  # fmt: skip
+    except NotImplementedError:
+        ax.set_axis_off()
+        ax.text(0.5, 0.5, "not written yet", ha="center", va="center", transform=ax.transAxes)
+        ax.set_title(label, fontsize=10)
+    except Exception as err:  # noqa: BLE001 - show the student's error, never crash the cell
+        ax.set_axis_off()
+        ax.text(0.5, 0.5, short(f"{type(err).__name__}: {err}", 120), ha="center",
+                va="center", wrap=True, fontsize=8, transform=ax.transAxes)  # fmt: skip
+        ax.set_title(f"{label}: no picture", fontsize=10)
+
+
+def beside(make_student, make_reference, title: str = "", *, rows=(), row_height: float = 2.9):
+    """Show the student's picture (left) and the reference (right); ``rows`` adds more pairs
+    ``(make_student, make_reference)`` below. Each ``make`` returns a linear image or a
+    :class:`Panel`; a failing one gives a panel with its error. The figure is shown
+    (``plt.show``), not returned, so it appears once."""
     if grading():
         return
     import matplotlib.pyplot as plt
 
-    from ..image import to_uint8
-
-    fig, axes = plt.subplots(1, 2, figsize=(9, 2.9))
-    for ax, make, label in (
-        (axes[0], make_student, "yours"),
-        (axes[1], make_reference, "reference"),
-    ):
-        ax.set_axis_off()
-        try:
-            image = np.asarray(make(), np.float64)
-            if image.ndim != 3 or not np.all(np.isfinite(image)):
-                raise ValueError("the picture has NaN or infinite pixels")
-            ax.imshow(to_uint8(image), interpolation="nearest")
-            ax.set_title(label)
-        except NotImplementedError:
-            ax.text(0.5, 0.5, "not written yet", ha="center", va="center", transform=ax.transAxes)
-            ax.set_title(label)
-        except Exception as err:  # noqa: BLE001 - show the student's error, never crash the cell
-            ax.text(0.5, 0.5, short(f"{type(err).__name__}: {err}", 120), ha="center",
-                    va="center", wrap=True, fontsize=8, transform=ax.transAxes)  # fmt: skip
-            ax.set_title(f"{label}: no picture")
+    pairs = [(make_student, make_reference), *rows]
+    fig, axes = plt.subplots(len(pairs), 2, figsize=(9, row_height * len(pairs)), squeeze=False)
+    for (student, reference), (left, right) in zip(pairs, axes):
+        _show_panel(left, student, "yours")
+        _show_panel(right, reference, "reference")
     if title:
         fig.suptitle(title)
     fig.tight_layout()
     plt.show()
     plt.close(fig)
+
+
+# --- what a camera function did: sample points in pixel squares, ray origins on the lens -------
+
+
+def grid_camera(**settings):
+    """The small camera of the jitter panels: ``GRID_WIDTH x GRID_HEIGHT`` pixels."""
+    return reference_camera(GRID_WIDTH, GRID_HEIGHT, **settings)
+
+
+def on_viewport(camera, origin, direction) -> np.ndarray:
+    """Where rays cross the camera's focus plane, in pixels from the viewport's upper-left corner:
+    ``[..., 2]`` of ``(column, row)``, so pixel ``(i, j)`` is the square ``[i, i+1) x [j, j+1)``.
+    NaN for a ray that never reaches the plane."""
+    center, p00, du, dv, w = (
+        _np(x) for x in (camera.center, camera.pixel00_loc, camera.pixel_delta_u,
+                         camera.pixel_delta_v, camera.w)
+    )  # fmt: skip
+    origin = np.broadcast_to(_np(origin), np.shape(direction))
+    direction = _np(direction)
+    focus = (p00 - center) @ -w
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (focus - (origin - center) @ -w) / (direction @ -w)
+        t = np.where(t > 0, t, np.nan)
+    point = origin + t[..., None] * direction - (p00 - 0.5 * (du + dv))
+    return np.stack([point @ du / (du @ du), point @ dv / (dv @ dv)], axis=-1)
+
+
+def _range(name: str, values) -> str:
+    values = np.asarray(values)[np.isfinite(values)]
+    if values.size == 0:
+        return f"{name}: none"
+    return f"{name} {values.min():+.2f} to {values.max():+.2f}"
+
+
+def samples_panel(camera, origin, direction) -> Panel:
+    """Rays ``[rows, columns, samples, 3]`` of ``camera``: where each lands on the pixel grid,
+    coloured by the pixel it was made for, with the offsets from that pixel's centre measured."""
+    direction = _np(direction)
+    if direction.ndim != 4 or direction.shape[:2] != (camera.image_height, camera.image_width):
+        raise ValueError(
+            f"expected rays of shape ({camera.image_height}, {camera.image_width}, samples, 3), "
+            f"got {direction.shape}"
+        )
+    xy = on_viewport(camera, origin, direction)
+    rows, columns = np.meshgrid(np.arange(direction.shape[0]), np.arange(direction.shape[1]),
+                                indexing="ij")  # fmt: skip
+    offset = xy - np.stack([columns, rows], -1)[:, :, None, :] - 0.5
+    flat = xy.reshape(-1, 2)
+    owner = np.broadcast_to((rows * direction.shape[1] + columns)[..., None], xy.shape[:3]).ravel()
+    keys_shared = _shared_offsets(offset)
+
+    def draw(ax):
+        import matplotlib.pyplot as plt
+
+        width, height = camera.image_width, camera.image_height
+        for i in range(width + 1):
+            ax.plot([i, i], [0, height], color="0.6", lw=0.8)
+        for j in range(height + 1):
+            ax.plot([0, width], [j, j], color="0.6", lw=0.8)
+        colours = plt.get_cmap("tab10")(owner % 10)
+        ax.scatter(flat[:, 0], flat[:, 1], s=3, c=colours, linewidths=0)
+        cx, cy = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+        ax.plot(cx.ravel(), cy.ravel(), "k+", ms=4, mew=0.8)
+        ax.set_xlim(-0.6, width + 0.6)
+        ax.set_ylim(height + 0.6, -0.6)  # row 0 at the top, as in the picture
+        ax.set_aspect("equal")
+
+    note = (
+        f"offset from its pixel's centre, in pixels: {_range('x', offset[..., 0])}, "
+        f"{_range('y', offset[..., 1])}" + (f"; {keys_shared}" if keys_shared else "")
+    )
+    return Panel(draw=draw, note=note)
+
+
+def _shared_offsets(offset) -> str:
+    """A note when two pixels got exactly the same offsets (the same keys)."""
+    per_pixel = np.round(offset.reshape(-1, *offset.shape[2:]), 6)
+    unique = {per_pixel[n].tobytes() for n in range(per_pixel.shape[0])}
+    if len(unique) < per_pixel.shape[0]:
+        return f"only {len(unique)} different patterns for {per_pixel.shape[0]} pixels"
+    return ""
+
+
+def lens_panel(camera, origin, direction) -> Panel:
+    """Where rays start on the defocus disk, face on, in units of its radius, each coloured by its
+    pixel jitter along ``u``: independent draws give a speckle of colours, a lens point that
+    depends on the jitter gives bands."""
+    origin, direction = _np(origin).reshape(-1, 3), _np(direction).reshape(-1, 3)
+    center, u, v, w = (_np(x) for x in (camera.center, camera.u, camera.v, camera.w))
+    radius = np.linalg.norm(_np(camera.defocus_disk_u))
+    d = origin - center
+    lens = np.stack([d @ u, d @ v], -1) / radius
+    off_plane = np.abs(d @ w).max()
+    jitter = on_viewport(camera, origin, direction)[:, 0]
+    jitter = jitter - np.floor(jitter) - 0.5  # the offset within whichever pixel it is in
+
+    def draw(ax):
+        circle = np.linspace(0, 2 * np.pi, 200)
+        ax.plot(np.cos(circle), np.sin(circle), color="0.3", lw=1)
+        ax.scatter(lens[:, 0], lens[:, 1], s=3, c=jitter, cmap="coolwarm", vmin=-0.5,
+                   vmax=0.5, linewidths=0)  # fmt: skip
+        ax.set_xlim(-1.4, 1.4)
+        ax.set_ylim(-1.4, 1.4)
+        ax.set_aspect("equal")
+
+    r = np.linalg.norm(lens, axis=-1)
+    note = (
+        f"ray origins in units of the disk's radius: |p| up to {np.nanmax(r):.2f}, mean |p|² "
+        f"{np.nanmean(r * r):.2f} (uniform: 0.50); off the lens plane by up to {off_plane:.2g}; "
+        "colour: the pixel jitter along u"
+    )
+    return Panel(draw=draw, note=note)
+
+
+def key_grid(shape, seed: int = 1):
+    return jax.random.split(jax.random.key(seed), shape)
+
+
+def _pixel_rays(get_ray, camera, samples: int = GRID_SAMPLES, seed: int = 1):
+    """``get_ray(camera, key, i, j)`` for every pixel of ``camera`` and ``samples`` keys each:
+    ``(origin, direction)`` of shape ``[rows, columns, samples, 3]``."""
+    h, w = camera.image_height, camera.image_width
+    keys = key_grid((h, w, samples), seed)
+    per_key = jax.vmap(get_ray, in_axes=(None, 0, None, None))
+    rays = [[per_key(camera, keys[j, i], i, j) for i in range(w)] for j in range(h)]
+    parts = [[ray_parts(ray) for ray in row] for row in rays]
+    origin = np.array([[np.broadcast_to(o, d.shape) for o, d in row] for row in parts])
+    direction = np.array([[d for _, d in row] for row in parts])
+    return origin, direction
 
 
 # --- one per exercise ----------------------------------------------------------------------------
@@ -196,42 +358,209 @@ def show_viewport_size(viewport_size, vfov: float = 40.0):
 
 
 def show_viewport(viewport_vectors, pixel_grid):
+    def centres(camera):  # rays through the pixel centres only: the grid itself, no jitter
+        h, w = camera.image_height, camera.image_width
+        j, i = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
+        target = (_np(camera.pixel00_loc) + i[..., None] * _np(camera.pixel_delta_u)
+                  + j[..., None] * _np(camera.pixel_delta_v))  # fmt: skip
+        return _np(camera.center), (target - _np(camera.center))[:, :, None, :]
+
+    def grid(camera):
+        # Drawn over the library's pixel squares, so a misplaced grid shows as dots off centre.
+        return samples_panel(grid_camera(), *centres(camera))
+
     beside(
         lambda: render_camera(camera_from_parts(WIDE, vectors=viewport_vectors, grid=pixel_grid)),
         lambda: render_camera(reference_camera()),
-        "your viewport_vectors and pixel_grid",
+        "your viewport_vectors and pixel_grid; below, your pixel centres over the true pixels",
+        rows=[(
+            lambda: grid(camera_from_parts(WIDE, GRID_WIDTH, GRID_HEIGHT,
+                                           vectors=viewport_vectors, grid=pixel_grid)),
+            lambda: grid(grid_camera()),
+        )],  # fmt: skip
+    )
+
+
+def show_sample_square(sample_square, count: int = 400):
+    """The offsets ``sample_square`` draws, inside the pixel's square ``[-0.5, 0.5)²``."""
+
+    def panel(fn):
+        keys = jax.random.split(jax.random.key(3), count)
+        try:
+            offsets = np.asarray(jax.vmap(fn)(keys), np.float64)
+        except NotImplementedError:
+            raise
+        except Exception:  # noqa: BLE001 - not vmappable: one key at a time is fine for a picture
+            offsets = np.array([np.asarray(fn(k), np.float64) for k in keys[:100]])
+        if offsets.ndim != 2 or offsets.shape[1] != 2:
+            raise ValueError(f"expected two numbers per key, got shape {offsets.shape[1:]}")
+
+        def draw(ax):
+            for edge in (-1.5, -0.5, 0.5, 1.5):
+                ax.plot([edge, edge], [-1.5, 1.5], color="0.6", lw=0.8)
+                ax.plot([-1.5, 1.5], [edge, edge], color="0.6", lw=0.8)
+            ax.fill([-0.5, 0.5, 0.5, -0.5], [-0.5, -0.5, 0.5, 0.5], color="0.9", zorder=0)
+            ax.scatter(offsets[:, 0], offsets[:, 1], s=4, color="tab:blue", linewidths=0)
+            ax.plot([0], [0], "k+", ms=8)
+            ax.set_xlim(-1.6, 1.6)
+            ax.set_ylim(1.6, -1.6)
+            ax.set_aspect("equal")
+
+        note = f"{_range('dx', offsets[:, 0])}, {_range('dy', offsets[:, 1])} (the pixel: -0.50 to +0.50)"
+        return Panel(draw=draw, note=note)
+
+    beside(
+        lambda: panel(sample_square),
+        lambda: panel(lambda key: jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5)),
+        f"{count} offsets from sample_square; the grey square is the pixel, + its centre",
+        row_height=3.4,
+    )
+
+
+def show_get_ray(get_ray):
+    """Where ``get_ray``'s rays cross the viewport, for every pixel of a small image."""
+    camera = grid_camera()
+    beside(
+        lambda: samples_panel(camera, *_pixel_rays(get_ray, camera)),
+        lambda: samples_panel(camera, *_pixel_rays(rtcamera.get_ray, camera)),
+        f"{GRID_SAMPLES} rays of get_ray per pixel of a {GRID_WIDTH} x {GRID_HEIGHT} image: "
+        "each colour should fill its own square",
+        row_height=2.6,
     )
 
 
 def show_camera_rays(camera_rays):
     camera = reference_camera()
+    small = grid_camera()
+
+    def grid(make):
+        rays = make(small, jax.random.key(2), GRID_SAMPLES)
+        return samples_panel(small, *ray_parts(rays, "the rays"))
+
     beside(
         lambda: render_rays(camera_rays(camera, jax.random.key(1), SAMPLES)),
         lambda: render_rays(library_rays(camera)),
-        f"your camera_rays, {SAMPLES} samples per pixel",
+        f"your camera_rays, {SAMPLES} samples per pixel; below, where the rays of a "
+        f"{GRID_WIDTH} x {GRID_HEIGHT} image land",
+        rows=[(
+            lambda: grid(camera_rays),
+            lambda: grid(lambda cam, key, spp: library_rays(cam, 2, spp)),
+        )],  # fmt: skip
     )
 
 
-def show_practice(task):
-    """The student's camera settings for a practice task, at the lesson scene's 16:9 shape."""
-    reference = REFERENCE.get(task.__name__)
-    height = round(WIDTH * IMAGE_HEIGHT / IMAGE_WIDTH)
+def project(camera, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World points through a pinhole ``camera``: ``(x, y, depth)``, x and y in pixels from the
+    image's upper-left corner (the image spans ``[0, W] x [0, H]``), depth along the view."""
+    center, w = _np(camera.center), _np(camera.w)
+    d = np.asarray(points, np.float64) - center
+    depth = d @ -w
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = on_viewport(camera, center, d)
+    return xy[..., 0], xy[..., 1], depth
 
-    def mine():
-        return render_camera(reference_camera(WIDTH, height, **dict(task())))
+
+def ball_outline(camera, name: str, count: int = 600):
+    """The picture of a ball of the lesson's scene: its projected surface points (None where part
+    of it is behind the camera)."""
+    center, radius = BALLS[name]
+    k = np.arange(count) + 0.5
+    z = 1 - 2 * k / count
+    phi = math.pi * (1 + 5**0.5) * k
+    r = np.sqrt(1 - z * z)
+    points = np.asarray(center) + radius * np.stack([r * np.cos(phi), r * np.sin(phi), z], -1)
+    x, y, depth = project(camera, points)
+    return None if np.any(depth <= 0) else (x, y)
+
+
+def practice_overlay(task: str, camera) -> tuple[object, str]:
+    """``(draw, note)``: the target of a practice task drawn over its picture, and how far off."""
+    width, height = camera.image_width, camera.image_height
+    if task == "centre_the_glass_ball":
+        x, y, depth = project(camera, [BALLS["glass"][0]])
+        off = math.hypot(x[0] - width / 2, y[0] - height / 2) if depth[0] > 0 else math.inf
+
+        def draw(ax):
+            ax.axvline(width / 2, color="white", lw=0.8, ls="--")
+            ax.axhline(height / 2, color="white", lw=0.8, ls="--")
+            if depth[0] > 0:
+                ax.plot(x, y, "x", color="red", ms=8, mew=2)
+
+        return draw, f"glass ball's centre (x): {off:.1f} pixels from the image centre (goal: 1)"
+    if task == "frame_all_three_balls":
+        boxes = {name: ball_outline(camera, name) for name in BALLS}
+        out = [n for n, b in boxes.items() if b is None or b[0].min() < 0 or b[1].min() < 0
+               or b[0].max() > width or b[1].max() > height]  # fmt: skip
+
+        def draw(ax):
+            for name, box in boxes.items():
+                if box is not None:
+                    x0, x1, y0, y1 = box[0].min(), box[0].max(), box[1].min(), box[1].max()
+                    ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], lw=1, color="white")
+            ax.set_xlim(-0.5, width - 0.5)
+            ax.set_ylim(height - 0.5, -0.5)
+
+        return draw, ("cut off by an edge: " + ", ".join(out)) if out else "no ball is cut off"
+    if task == "metal_ball_fills_80_percent":
+        outline = ball_outline(camera, "metal")
+        if outline is None:
+            return None, "the metal ball is (partly) behind the camera"
+        top, bottom = outline[1].min(), outline[1].max()
+
+        def draw(ax):
+            for edge in (top, bottom):
+                ax.axhline(edge, color="white", lw=1)
+            middle = (top + bottom) / 2
+            for fraction in (0.77, 0.83):
+                for sign in (-1, 1):
+                    ax.axhline(middle + sign * fraction * height / 2, color="red", lw=0.6,
+                               ls=":")  # fmt: skip
+            ax.set_ylim(height - 0.5, -0.5)
+
+        return draw, (
+            f"the metal ball spans {(bottom - top) / height:.1%} of the height (white lines); "
+            "goal 77% to 83% (red, dotted)"
+        )
+    if task == "upside_down":
+        center, radius = BALLS["blue"]
+        x, y, depth = project(camera, [center, np.asarray(center) + (0.0, radius, 0.0)])
+
+        def draw(ax):
+            if np.all(depth > 0):
+                ax.annotate("", xy=(x[1], y[1]), xytext=(x[0], y[0]),
+                            arrowprops=dict(arrowstyle="-|>", color="red", lw=2))  # fmt: skip
+
+        return draw, "red arrow: the world's up, from the blue ball's centre"
+    return None, ""
+
+
+def show_practice(task):
+    """The student's camera settings for a practice task, at the task's own 400 x 225, with what
+    the check measures drawn over the picture."""
+    reference = REFERENCE.get(task.__name__)
+
+    def picture(settings):
+        camera = reference_camera(IMAGE_WIDTH, IMAGE_HEIGHT, **dict(settings))
+        draw, note = practice_overlay(task.__name__, camera)
+        image = render_rays(library_rays(camera, spp=PRACTICE_SAMPLES))
+        return Panel(image=image, draw=draw, note=note)
 
     def theirs():
         if reference is None:
             raise ValueError(f"no reference for {task.__name__}")
-        return render_camera(reference_camera(WIDTH, height, **reference))
+        return picture(reference)
 
-    beside(mine, theirs, task.__name__)
+    beside(lambda: picture(task()), theirs, f"{task.__name__}, {IMAGE_WIDTH} x {IMAGE_HEIGHT}",
+           row_height=3.2)  # fmt: skip
 
 
 def show_defocus(defocus_disk, defocus_ray):
+    def student_camera(width=WIDTH, height=HEIGHT):
+        camera = camera_from_parts(LENS, width, height, disk=defocus_disk)
+        return dataclasses.replace(camera, defocus=True)
+
     def mine():
-        camera = camera_from_parts(LENS, disk=defocus_disk)
-        camera = dataclasses.replace(camera, defocus=True)
+        camera = student_camera()
         rays = jax.vmap(
             jax.vmap(jax.vmap(defocus_ray, (None, 0, None, None)), (None, 0, 0, None)),
             (None, 0, None, 0),
@@ -240,8 +569,23 @@ def show_defocus(defocus_disk, defocus_ray):
         keys = jax.random.split(jax.random.key(1), (h, w, SAMPLES))
         return render_rays(rays(camera, keys, jnp.arange(w), jnp.arange(h)))
 
+    small = dataclasses.replace(grid_camera(**LENS), defocus=True)
+
+    def lens(get_ray, camera):
+        return lens_panel(small, *_pixel_rays(get_ray, camera))
+
+    def pixels(get_ray, camera):
+        return samples_panel(small, *_pixel_rays(get_ray, camera))
+
     beside(
         mine,
         lambda: render_rays(library_rays(reference_camera(**LENS))),
-        "defocus_angle 10, focus_dist 3.4 with your defocus_disk and defocus_ray",
+        "defocus_angle 10, focus_dist 3.4 with your defocus_disk and defocus_ray; below, where "
+        "the rays start on the lens and where they cross the focus plane",
+        rows=[
+            (lambda: lens(defocus_ray, student_camera(GRID_WIDTH, GRID_HEIGHT)),
+             lambda: lens(rtcamera.get_ray, small)),
+            (lambda: pixels(defocus_ray, student_camera(GRID_WIDTH, GRID_HEIGHT)),
+             lambda: pixels(rtcamera.get_ray, small)),
+        ],  # fmt: skip
     )

@@ -1,11 +1,22 @@
-"""Run one submission in its own Jupyter kernel and score it: ``python -m raytrace.grading.worker``.
+"""Run one submission's cells in its own kernel, then run its functions for the grader.
 
-The batch grader starts one of these per notebook, in a fresh folder holding only a copy of the
-notebook, with a memory limit that the kernel inherits. Every code cell runs with a time limit;
-a cell that raises or runs too long is interrupted and the next cell runs. A cell that kills the
-kernel (out of memory, ``os._exit``) is skipped and the notebook is run again without it. The
-last cell, added here, scores every question with the same ``run_question`` as the notebook's
-check cells and prints the scores after a marker the notebook cannot know.
+``python -m raytrace.grading.worker NOTEBOOK FOLDER --timeout S`` runs inside the sandbox (see
+``sandbox.py``), as untrusted as the notebook: the grader believes nothing it says and only ever
+reads plain values from it. It talks to the grader over its standard input and output, one JSON
+object a line:
+
+1. ``{"event": "kernel"}`` once the kernel is up (before any student code has run: a failure
+   before this line is the grader's, and the submission is tried again);
+2. every code cell runs with a time limit (a cell that raises or hangs is interrupted and the
+   next one runs; a cell that kills the kernel is skipped and the notebook runs again without
+   it), then ``{"event": "cells", "cell_errors": [...], "events": [...]}``;
+3. for each request line ``{"id": N, "seconds": S, ...}`` it writes the request to ``FOLDER``,
+   has the kernel answer it (``serve.handle``) within ``S`` seconds, and sends back
+   ``{"id": N, "reply": ...}``. A call that hangs is interrupted; a kernel that will not come
+   back is restarted and the notebook's cells run again.
+
+The kernel talks to this process over local sockets files (ZeroMQ's ``ipc`` transport), not TCP
+ports: kernels started at once can never pick the same port.
 """
 
 from __future__ import annotations
@@ -13,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import secrets
 import sys
 import time
 from pathlib import Path
@@ -21,7 +31,7 @@ from pathlib import Path
 from .core import short
 
 OUTPUT_LIMIT = 20_000  # characters of output kept per cell: a notebook that prints megabytes
-RESTARTS = 3  # how many cells may kill the kernel before the submission is given up on
+RESTARTS = 3  # how many times the kernel may die before the submission is given up on
 
 
 def _client_class():
@@ -30,14 +40,12 @@ def _client_class():
     class CappedClient(NotebookClient):
         """Keeps at most ``OUTPUT_LIMIT`` characters of each cell's output, drops the rest."""
 
-        def __init__(self, *args, marker: str, **kwargs):
+        def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
-            self.marker = marker  # the scores' line is kept whatever was printed before it
             self.kept: dict[int, int] = {}  # characters kept so far, per cell
 
         def output(self, outs, msg, display_id, cell_index):
-            scores = self.marker in msg["content"].get("text", "")
-            if self.kept.get(cell_index, 0) > OUTPUT_LIMIT and not scores:
+            if self.kept.get(cell_index, 0) > OUTPUT_LIMIT:
                 return None
             out = super().output(outs, msg, display_id, cell_index)
             if out is not None:
@@ -47,133 +55,193 @@ def _client_class():
     return CappedClient
 
 
-def limit_memory(megabytes: int) -> bool:
-    """Cap this process's address space (the kernel it starts inherits the cap). False where the
-    platform has no ``resource`` module (Windows): there only the time limits apply."""
-    try:
-        import resource
-    except ImportError:
-        return False
-    if megabytes > 0:
-        limit = megabytes * 2**20
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    return True
+class Kernel:
+    """The submission's notebook in a kernel, its cells run once; then requests, one at a time."""
 
+    def __init__(self, notebook: Path, folder: Path, timeout: float, send):
+        self.notebook, self.folder, self.timeout, self.send = notebook, folder, timeout, send
+        self.skipped: dict[int, str] = {}
+        self.events: list[str] = []
+        self.deaths = 0
+        self.client = None
 
-def grade_cell_source(exercise: str, marker: str) -> str:
-    return (
-        "import raytrace.grading as _raytrace_grading\n"
-        f"_raytrace_grading.report({exercise!r}, globals(), {marker!r})"
-    )
+    # -- the notebook's cells ------------------------------------------------------------------
 
+    def start(self, announce: bool = False) -> list[dict]:
+        """A fresh kernel with every cell run (those that killed a kernel before are skipped)."""
+        import nbformat
+        from nbclient.exceptions import DeadKernelError
 
-def run(notebook_path: Path, exercise: str, timeout: float, grade_timeout: float) -> dict:
-    import nbformat
-    from nbclient.exceptions import DeadKernelError
+        while True:
+            nb = nbformat.read(self.notebook, as_version=4)
+            cells = [c for c in nb.cells if c.cell_type == "code"]
+            for cell in cells:
+                cell.outputs = []  # a submission's saved outputs are not its results
+            nb.cells = cells
+            for index, reason in self.skipped.items():
+                nb.cells[index].source = "# skipped by the grader: " + reason
+            self._new_client(nb)
+            if announce:
+                self.send({"event": "kernel"})
+                announce = False
+            current = None
+            try:
+                for index, cell in enumerate(nb.cells):
+                    current = index
+                    self.client.execute_cell(cell, index)
+                self._execute(f"import raytrace.grading.serve as _rt_serve\n"
+                              f"_rt_serve.start({str(self.folder)!r})", 60)  # fmt: skip
+                return self._cell_errors(nb)
+            except (DeadKernelError, RuntimeError, TimeoutError) as err:
+                self._stop()
+                self.deaths += 1
+                if current is None or self.deaths > RESTARTS:
+                    self.events.append(f"gave up: the kernel died {self.deaths} times")
+                    return self._cell_errors(nb)
+                reason = f"it stopped the kernel ({type(err).__name__}; out of memory?)"
+                self.skipped[current] = reason
+                self.events.append(f"cell {current + 1}: {reason}; the notebook ran again without it")
 
-    t0 = time.perf_counter()
-    marker = f"RAYTRACE-GRADE-{secrets.token_hex(16)}:"
-    skipped: dict[int, str] = {}
-    events: list[str] = []
-    for _ in range(RESTARTS + 1):
-        nb = nbformat.read(notebook_path, as_version=4)
-        for cell in nb.cells:  # a submission's saved outputs are not its results
-            if cell.cell_type == "code":
-                cell.outputs = []
-        nb.cells.append(nbformat.v4.new_code_cell(grade_cell_source(exercise, marker)))
-        grade_index = len(nb.cells) - 1
-        for index, reason in skipped.items():
-            nb.cells[index].source = "# skipped by the grader: " + reason
-        client = _client_class()(
+    def _new_client(self, nb):
+        self.nb = nb
+        self.client = _client_class()(
             nb,
-            timeout=int(timeout),
-            timeout_func=lambda cell: grade_timeout if marker in cell.source else int(timeout),
+            timeout=int(self.timeout),
             allow_errors=True,
             interrupt_on_timeout=True,
             error_on_timeout={
                 "ename": "CellTimeoutError",
-                "evalue": f"the cell ran longer than {timeout:g} s and was interrupted",
+                "evalue": f"the cell ran longer than {self.timeout:g} s and was interrupted",
                 "traceback": [],
             },
             kernel_name="python3",
-            resources={"metadata": {"path": str(notebook_path.parent)}},
-            marker=marker,
+            resources={"metadata": {"path": str(self.notebook.parent)}},
         )
-        current = None
+        self.client.km = self.client.create_kernel_manager()
+        self.client.km.transport = "ipc"  # socket files, not TCP ports that kernels could share
+        self.client.km.ip = str(self.folder / "kernel")
+        self.client.start_new_kernel()
+        self.client.start_new_kernel_client()
+
+    def _stop(self):
         try:
-            with client.setup_kernel():
-                for index, cell in enumerate(nb.cells):
-                    if cell.cell_type == "code":
-                        current = index
-                        client.execute_cell(cell, index)
-            break
-        except (DeadKernelError, RuntimeError, TimeoutError) as err:
-            if current is None or current == grade_index:
-                events.append(f"the kernel died while grading: {short(err)}")
-                break
-            reason = f"it stopped the kernel ({type(err).__name__}; out of memory?)"
-            skipped[current] = reason
-            events.append(f"cell {current + 1}: {reason}; the notebook ran again without it")
-    else:
-        events.append(f"gave up after {RESTARTS} cells stopped the kernel")
+            if self.client is not None and self.client.km is not None:
+                self.client.km.shutdown_kernel(now=True)
+        except Exception:  # noqa: BLE001 - a kernel that is gone already
+            pass
 
-    errors = []
-    for index, cell in enumerate(nb.cells[:grade_index]):
-        if cell.cell_type != "code":
-            continue
-        for out in cell.get("outputs", []):
-            if out.get("output_type") == "error":
-                if out.get("ename") == "KeyboardInterrupt":  # the interrupt sent on timeout
-                    text = f"CellTimeoutError: ran longer than {timeout:g} s and was interrupted"
-                else:
-                    text = f"{out.get('ename')}: {out.get('evalue')}"
-                errors.append({"cell": index + 1, "error": short(text)})
-    for index, reason in skipped.items():
-        errors.append({"cell": index + 1, "error": reason})
+    def _cell_errors(self, nb) -> list[dict]:
+        errors = []
+        for index, cell in enumerate(nb.cells):
+            for out in cell.get("outputs", []):
+                if out.get("output_type") == "error":
+                    if out.get("ename") == "KeyboardInterrupt":  # the interrupt sent on timeout
+                        text = f"CellTimeoutError: ran longer than {self.timeout:g} s"
+                    else:
+                        text = f"{out.get('ename')}: {out.get('evalue')}"
+                    errors.append({"cell": index + 1, "error": short(text)})
+        for index, reason in self.skipped.items():
+            errors.append({"cell": index + 1, "error": reason})
+        return sorted(errors, key=lambda e: e["cell"])
 
-    questions = None
-    for out in nb.cells[grade_index].get("outputs", []):
-        text = out.get("text", "") if out.get("output_type") == "stream" else ""
-        for line in text.splitlines():
-            if line.startswith(marker):
-                questions = json.loads(line[len(marker) :])
-        if out.get("output_type") == "error":
-            events.append(
-                f"grading failed: {short(out.get('ename', '') + ': ' + out.get('evalue', ''))}"
-            )
-    return {
-        "questions": questions,
-        "cell_errors": sorted(errors, key=lambda e: e["cell"]),
-        "events": events,
-        "seconds": round(time.perf_counter() - t0, 2),
-    }
+    # -- the grader's requests -----------------------------------------------------------------
+
+    def _execute(self, source: str, seconds: float):
+        import nbformat
+
+        cell = nbformat.v4.new_code_cell(source)
+        self.client.timeout = max(1, int(round(seconds)))
+        index = len(self.nb.cells)
+        self.nb.cells.append(cell)
+        try:
+            self.client.execute_cell(cell, index)
+        finally:
+            self.nb.cells.pop()
+            self.client.kept.pop(index, None)
+            self.client.timeout = int(self.timeout)
+        return cell
+
+    def call(self, request: dict) -> dict:
+        """The reply to one request (plain data; never raises for what the student did)."""
+        from nbclient.exceptions import DeadKernelError
+
+        name = f"r{int(request['id'])}"
+        reply_path = self.folder / f"{name}.reply"
+        (self.folder / f"{name}.json").write_text(json.dumps(request), encoding="utf-8")
+        seconds = float(request.get("seconds", self.timeout))
+        try:
+            self._execute(f"_rt_serve.handle({name!r})", seconds)
+            if reply_path.exists():
+                return json.loads(reply_path.read_text(encoding="utf-8"))
+            if self._responsive():
+                return {"error": {"type": "TimedOut", "message": f"{seconds:g} s"}}
+            self.events.append("a call hung the kernel; it was restarted")
+        except (DeadKernelError, RuntimeError, TimeoutError, ValueError):
+            self.events.append("a call killed the kernel; it was restarted")
+        self._stop()
+        self.deaths += 1
+        if self.deaths <= RESTARTS:
+            self.start()
+            return {"error": {"type": "KernelDied", "message": "the kernel stopped during the call"}}
+        return {"error": {"type": "KernelDied", "message": "the kernel stopped for good"}}
+
+    def _responsive(self) -> bool:
+        cell = self._execute("pass", 5)
+        return not any(o.get("output_type") == "error" for o in cell.get("outputs", []))
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m raytrace.grading.worker")
     parser.add_argument("notebook", type=Path)
-    parser.add_argument("exercise")
-    parser.add_argument("result", type=Path)
+    parser.add_argument("folder", type=Path)
     parser.add_argument("--timeout", type=float, default=60.0)
-    parser.add_argument("--grade-timeout", type=float, default=300.0)
     parser.add_argument("--memory-mb", type=int, default=3072)
+    parser.add_argument("--processes", type=int, default=64)
+    parser.add_argument("--file-mb", type=int, default=256)
+    parser.add_argument("--cpu-seconds", type=int, default=1800)
     args = parser.parse_args(argv)
-    token = sys.stdin.readline().strip()  # the grader's secret: it vouches for the result file
-    limit_memory(args.memory_mb)
+    from .sandbox import Limits, apply_limits
+
+    apply_limits(Limits(args.memory_mb, args.processes, args.file_mb, args.cpu_seconds))
+    # The grader reads this process's stdout: keep it for the replies alone, and give the
+    # kernel (which inherits file descriptors 1 and 2) somewhere else to write.
+    channel = os.fdopen(os.dup(1), "w", encoding="utf-8")
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
     os.environ.update(
         {
             "RAYTRACE_GRADING": "1",
-            "RAYTRACE_CHECK_SECONDS": str(args.timeout),
             "RAYTRACE_CPU_DEVICES": "1",
             "MPLBACKEND": "Agg",
             "PYDEVD_DISABLE_FILE_VALIDATION": "1",
         }
     )
-    result = run(args.notebook.resolve(), args.exercise, args.timeout, args.grade_timeout)
-    result["token"] = token
-    tmp = args.result.with_name(args.result.name + ".tmp")
-    tmp.write_text(json.dumps(result), encoding="utf-8")
-    os.replace(tmp, args.result)
+
+    def send(message: dict) -> None:
+        channel.write(json.dumps(message) + "\n")
+        channel.flush()
+
+    for key in ("HOME", "JUPYTER_RUNTIME_DIR", "IPYTHONDIR", "MPLCONFIGDIR"):
+        if os.environ.get(key):
+            Path(os.environ[key]).mkdir(parents=True, exist_ok=True)
+    work = args.folder / "work"  # the kernel's own folder: a copy of the notebook, writable
+    work.mkdir(parents=True, exist_ok=True)
+    notebook = work / "submission.ipynb"
+    notebook.write_bytes(args.notebook.read_bytes())
+    kernel = Kernel(notebook, args.folder.resolve(), args.timeout, send)
+    t0 = time.perf_counter()
+    cell_errors = kernel.start(announce=True)
+    send({"event": "cells", "cell_errors": cell_errors, "events": kernel.events,
+          "seconds": round(time.perf_counter() - t0, 2)})  # fmt: skip
+    for line in sys.stdin:
+        try:
+            request = json.loads(line)
+        except ValueError:
+            continue
+        if request.get("op") == "bye":
+            break
+        send({"id": request.get("id"), "reply": kernel.call(request), "events": kernel.events})
+    kernel._stop()
     return 0
 
 

@@ -1,0 +1,91 @@
+"""``raytrace grade`` as a library call: find, name, grade, record, summarise.
+
+The CLI checks the flags and calls :func:`grade_folder`; Gradescope's ``run_autograder`` calls
+:func:`grade_gradescope`. Progress goes to ``progress`` (a line per submission as it finishes);
+results are on disk as each one finishes.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from . import grader, reports, submissions
+
+
+def versions() -> dict[str, str]:
+    """The versions this grade was computed with (written into ``summary.json``)."""
+    from importlib import metadata
+
+    out = {"python": sys.version.split()[0]}
+    for name in ("raytrace", "jax", "jaxlib", "numpy", "nbclient", "ipykernel"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def grade_folder(
+    paths: list[str],
+    out_dir: Path,
+    options: grader.Options,
+    *,
+    jobs: int = 2,
+    roster: Path | None = None,
+    resume: bool = False,
+    gradescope: bool = False,
+    json_path: Path | None = None,
+    csv_path: Path | None = None,
+    progress=None,
+) -> tuple[list[grader.Submission], dict]:
+    entries = submissions.find(paths)
+    rows = submissions.read_roster(roster) if roster else None
+    students = []
+    for entry in entries:
+        student = submissions.student_of(entry, rows)
+        students.append(student if student is not None else f"unknown:{entry.name}")
+    recorder = reports.Recorder(out_dir, students, gradescope=gradescope)
+    done = recorder.load() if resume else None
+
+    def on_result(count, total, sub):
+        recorder.add(sub)
+        if progress:
+            progress(count, total, sub)
+
+    t0 = time.perf_counter()
+    subs = grader.grade_all(entries, options, students=students, jobs=jobs, done=done,
+                            on_result=on_result)  # fmt: skip
+    for sub in subs:
+        if sub.student.startswith("unknown:"):
+            sub.notes.append("not on the roster")
+    written = recorder.finish(subs, versions(), json_path, csv_path)
+    written["seconds"] = time.perf_counter() - t0
+    return subs, written
+
+
+def grade_gradescope(
+    submission_dir: Path = Path("/autograder/submission"),
+    results: Path = Path("/autograder/results/results.json"),
+    options: grader.Options | None = None,
+) -> grader.Submission:
+    """Gradescope's container is the sandbox: grade the one notebook handed in and write its
+    ``results.json``."""
+    import json
+
+    from ..files import write_atomic
+
+    options = options or grader.Options(sandbox=None)
+    entries = submissions.find([submission_dir])
+    if len(entries) != 1:
+        sub = grader.Submission(
+            name=str(submission_dir), student="submission", exercise=options.exercise,
+            status="refused", score=0, max_score=0, questions=[],
+            notes=[f"expected one notebook (.ipynb) in the submission, found {len(entries)}"],
+        )  # fmt: skip
+    else:
+        sub = grader.grade_one(entries[0], "submission", options)
+    results.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(results, json.dumps(reports.gradescope_results(sub), indent=1).encode())
+    return sub

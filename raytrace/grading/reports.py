@@ -1,0 +1,197 @@
+"""What the instructor gets: feedback per student, the class summary, and files an LMS imports.
+
+Everything is written atomically as each submission finishes (``Recorder``), so a batch that is
+stopped keeps what it graded, and ``--resume`` reads ``results.jsonl`` back. Paths in every
+report are relative to the submissions folder; feedback files are named by student id.
+
+* ``feedback/<student>.txt``: the check cells' own text, the written answers, the grader's notes;
+* ``summary.csv`` / ``summary.json``: per submission the status, score and each question;
+* ``canvas.csv``: student id, total and each question, the maximum in each header;
+* ``gradescope/<student>/results.json``: Gradescope's autograder results format.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import threading
+from pathlib import Path
+
+from ..files import write_atomic
+from .core import feedback
+from .grader import Submission, resume_key
+from .registry import EXERCISES
+from .submissions import file_names
+
+
+def feedback_text(sub: Submission) -> str:
+    """What one student gets: the same feedback as the check cells, then the grader's notes."""
+    if sub.status == "graded":
+        head = f"{sub.name}: {sub.score} / {sub.max_score} points ({sub.exercise})"
+    else:
+        head = f"{sub.name}: not graded ({sub.exercise or 'exercise unknown'})"
+    lines = [head, ""]
+    for q in sub.questions:
+        lines += [feedback(q), ""]
+    if sub.answers:
+        lines.append("Written answers (your instructor marks these by hand):")
+        for key, text in sub.answers.items():
+            lines.append(f"  [{key}] {text or '(no answer)'}")
+        lines.append("")
+    if sub.cell_errors:
+        lines.append("Cells that failed:")
+        lines += [f"  cell {e['cell']}: {e['error']}" for e in sub.cell_errors]
+    if sub.notes:
+        lines.append("Grader notes:")
+        lines += [f"  {n}" for n in sub.notes]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _question_columns(subs: list[Submission]) -> list[tuple[str, int]]:
+    seen: dict[str, int] = {}
+    for s in subs:
+        for q in s.questions:
+            seen.setdefault(q["question"], q["max_points"])
+    return list(seen.items())
+
+
+def _answer_columns(subs: list[Submission]) -> list[str]:
+    return sorted({key for s in subs for key in s.answers})
+
+
+def summary_csv(subs: list[Submission]) -> str:
+    questions, answers = _question_columns(subs), _answer_columns(subs)
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(["student", "submission", "exercise", "status", "score", "max_score",
+                     *(q for q, _ in questions), *(f"answer:{a}" for a in answers), "notes"])  # fmt: skip
+    for s in subs:
+        points = {q["question"]: q["points"] for q in s.questions}
+        score = s.score if s.status == "graded" else ""
+        writer.writerow([s.student, s.name, s.exercise or "", s.status, score, s.max_score,
+                         *(points.get(q, "") for q, _ in questions),
+                         *(s.answers.get(a, "") for a in answers), "; ".join(s.notes)])  # fmt: skip
+    return out.getvalue()
+
+
+def canvas_csv(subs: list[Submission]) -> str:
+    """Student id, total and each question, each header with its maximum (``total (12)``).
+    A submission that was not graded has empty cells, never a zero."""
+    questions = _question_columns(subs)
+    best = max((s.max_score for s in subs), default=0)
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(["Student ID", f"Total ({best})", *(f"{q} ({m})" for q, m in questions)])
+    for s in subs:
+        points = {q["question"]: q["points"] for q in s.questions}
+        graded = s.status == "graded"
+        writer.writerow([s.student, s.score if graded else "",
+                         *((points.get(q, "") if graded else "") for q, _ in questions)])  # fmt: skip
+    return out.getvalue()
+
+
+def summary_json(subs: list[Submission], versions: dict | None = None) -> str:
+    data = {"versions": versions or {}, "submissions": [s.to_dict() for s in subs]}
+    return json.dumps(data, indent=1) + "\n"
+
+
+def gradescope_results(sub: Submission) -> dict:
+    """Gradescope's ``results.json``: one test per visible check, hidden checks shown only after
+    the grades are published, the written answers as ungraded text."""
+    tests = []
+    for q in sub.questions:
+        for c in q["checks"]:
+            tests.append({
+                "name": f"{q['question']}: {c['name']}",
+                "score": c["points"],
+                "max_score": c["max_points"],
+                "output": c["message"],
+                "visibility": "visible",
+            })  # fmt: skip
+        hidden = q["hidden_checks"]
+        if hidden["total"]:
+            tests.append({
+                "name": f"{q['question']}: hidden checks",
+                "score": hidden["points"],
+                "max_score": hidden["max_points"],
+                "output": f"{hidden['passed']} of {hidden['total']} passed",
+                "visibility": "after_published",
+            })  # fmt: skip
+    result: dict = {"tests": tests, "output": feedback_text(sub)}
+    if sub.status != "graded":
+        result["score"] = 0
+        result["output"] = "Not graded: " + "; ".join(sub.notes) + "\nPlease tell your instructor."
+    return result
+
+
+class Recorder:
+    """Writes each result as it comes (feedback file and a line of ``results.jsonl``), then the
+    class summaries at the end."""
+
+    def __init__(self, out_dir: Path, students: list[str], *, gradescope: bool = False):
+        self.out = Path(out_dir)
+        (self.out / "feedback").mkdir(parents=True, exist_ok=True)
+        self.names = dict(zip(students, file_names(students)))
+        self.gradescope = gradescope
+        self.lock = threading.Lock()
+        self.jsonl = self.out / "results.jsonl"
+
+    def load(self) -> dict[str, Submission]:
+        """Results already graded, by content (for ``--resume``)."""
+        done: dict[str, Submission] = {}
+        if not self.jsonl.exists():
+            return done
+        for line in self.jsonl.read_text(encoding="utf-8").splitlines():
+            try:
+                sub = Submission.from_dict(json.loads(line))
+            except (ValueError, TypeError):
+                continue
+            if sub.sha256:
+                done[resume_key(sub.sha256, sub.exercise)] = sub
+        return done
+
+    def add(self, sub: Submission) -> None:
+        name = self.names.get(sub.student) or file_names([sub.student])[0]
+        with self.lock:
+            write_atomic(self.out / "feedback" / f"{name}.txt", feedback_text(sub).encode())
+            if self.gradescope:
+                path = self.out / "gradescope" / name / "results.json"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                write_atomic(path, json.dumps(gradescope_results(sub), indent=1).encode())
+            with open(self.jsonl, "a", encoding="utf-8") as f:
+                f.write(json.dumps(sub.to_dict()) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+
+    def finish(self, subs: list[Submission], versions: dict, json_path=None, csv_path=None):
+        written = {"feedback": self.out / "feedback"}
+        for key, path, text in (
+            ("csv", csv_path or self.out / "summary.csv", summary_csv(subs)),
+            ("json", json_path or self.out / "summary.json", summary_json(subs, versions)),
+            ("canvas", self.out / "canvas.csv", canvas_csv(subs)),
+        ):
+            write_atomic(Path(path), text.encode())
+            written[key] = Path(path)
+        return written
+
+
+def class_table(subs: list[Submission]) -> str:
+    width = max([len(s.student) for s in subs] + [10])
+    lines = [f"{'student':<{width}}  score  notes"]
+    for s in subs:
+        score = f"{s.score:>2}/{s.max_score:<2}" if s.status == "graded" else s.status.upper()
+        lines.append(f"{s.student:<{width}}  {score:<5}  {'; '.join(s.notes)[:70]}")
+    graded = [s for s in subs if s.status == "graded" and s.max_score]
+    if graded:
+        mean = sum(s.score / s.max_score for s in graded) / len(graded)
+        lines.append(f"{len(subs)} submissions, {len(graded)} graded, mean {mean:.0%} of the points")
+    errors = [s for s in subs if s.status == "error"]
+    if errors:
+        lines.append(f"{len(errors)} NOT GRADED (grader failures, not zeros): see their notes")
+    return "\n".join(lines)
+
+
+__all__ = ["EXERCISES", "Recorder", "canvas_csv", "class_table", "feedback_text",
+           "gradescope_results", "summary_csv", "summary_json"]  # fmt: skip
