@@ -431,12 +431,11 @@ def test_raytrace_exercises_rebuilds_and_check_names_what_is_stale(tmp_path, cap
         ("homework.ipynb", {}, None),
     ],
 )
-def test_the_grader_tells_the_exercise_from_metadata_or_file_name(
-    tmp_path, name, metadata, expected
-):
-    from raytrace.grading.grader import detect_exercise
+def test_the_grader_tells_the_exercise_from_metadata_or_file_name(name, metadata, expected):
+    from raytrace.grading.submissions import Entry, exercise_of
 
-    path = tmp_path / name
-    path.write_text(json.dumps({"cells": [], "metadata": metadata}), encoding="utf-8")
-    assert detect_exercise(path) == expected
-    assert detect_exercise(path, "01-camera-basis") == (expected or "01-camera-basis")
+    entry = Entry(Path(name), name)
+    assert exercise_of({"cells": [], "metadata": metadata}, entry, None)[0] == expected
+    assert exercise_of({"cells": [], "metadata": metadata}, entry, "01-camera-basis")[0] == (
+        "01-camera-basis"
+    )  # the instructor's word wins

@@ -35,7 +35,7 @@ def grade_folder(
     jobs: int = 2,
     roster: Path | None = None,
     resume: bool = False,
-    gradescope: bool = False,
+    gradescope: bool = True,
     json_path: Path | None = None,
     csv_path: Path | None = None,
     progress=None,

@@ -41,6 +41,10 @@ LINE_LIMIT = 80 * 2**20  # the longest line a worker may send
 class GraderFailure(Exception):
     """Something on the grader's side failed before the student's code ran: try again."""
 
+    def __init__(self, reason: str, log: str = ""):
+        super().__init__(reason)
+        self.log = log  # the worker's last log line: for the instructor's JSON, not the feedback
+
 
 @dataclasses.dataclass
 class Options:
@@ -61,12 +65,14 @@ class Submission:
     score: int
     max_score: int
     questions: list[dict]
-    cell_errors: list[dict] = dataclasses.field(default_factory=list)
+    cell_errors: list[dict] = dataclasses.field(default_factory=list)  # as the worker told them
+    kernel_events: list[str] = dataclasses.field(default_factory=list)  # likewise: feedback only
     notes: list[str] = dataclasses.field(default_factory=list)  # the grader's own words
     answers: dict[str, str] = dataclasses.field(default_factory=dict)  # written answers
     seconds: float = 0.0
     sha256: str = ""
     path: str = ""
+    log: str = ""  # why the grader failed, from its worker's log (summary.json only)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -104,6 +110,7 @@ class Session:
         threading.Thread(target=self._read, daemon=True).start()
         self.next_id = 0
         self.lost: str | None = None  # why the worker stopped answering
+        self.closed = False
 
     def _read(self):
         try:
@@ -169,10 +176,13 @@ class Session:
         return answer.Answer(name, runner)
 
     def close(self) -> list[str]:
+        if self.closed:
+            return self.watchdog.events
+        self.closed = True
         try:
             self.proc.stdin.write(b'{"op": "bye"}\n')
             self.proc.stdin.close()
-        except OSError:
+        except (OSError, ValueError):
             pass
         try:
             self.proc.wait(timeout=5)
@@ -206,8 +216,8 @@ def _cells_report(message: dict) -> tuple[list[dict], list[str]]:
 
 
 def _run(data: bytes, exercise: str, options: Options):
-    """``(questions, cell_errors, notes)`` for one notebook; :class:`GraderFailure` when the
-    sandbox or kernel did not come up."""
+    """``(questions, cell_errors, kernel_events, notes)`` for one notebook; :class:`GraderFailure`
+    when the sandbox or kernel did not come up."""
     scratch = Path(tempfile.mkdtemp(prefix="raytrace-grade-"))
     try:
         notebook = scratch / "submission.ipynb"
@@ -217,15 +227,12 @@ def _run(data: bytes, exercise: str, options: Options):
         try:
             hello = session.receive(STARTUP_SECONDS, lambda m: m.get("event") == "kernel")
             if hello is None:
-                session.close()
-                raise GraderFailure(
-                    "the sandbox or its kernel did not start"
-                    + (f" ({session.log_tail()})" if session.log_tail() else "")
-                )
+                raise GraderFailure("the sandbox or its kernel did not start", session.log_tail())
             cells = [c for c in json.loads(data).get("cells", []) if c.get("cell_type") == "code"]
             budget = (len(cells) + 3) * (options.timeout + 10) + 120
             report = session.receive(budget, lambda m: m.get("event") == "cells")
-            cell_errors, notes = _cells_report(report or {})
+            cell_errors, kernel_events = _cells_report(report or {})
+            notes = []
             if report is None:
                 notes.append(f"the notebook never finished running its cells: {session.lost}")
             questions = []
@@ -237,7 +244,7 @@ def _run(data: bytes, exercise: str, options: Options):
                 notes.append(session.lost)
         finally:
             notes_from_watchdog = session.close()
-        return questions, cell_errors, notes + notes_from_watchdog
+        return questions, cell_errors, kernel_events, notes + notes_from_watchdog
     finally:
         _remove(scratch)
 
@@ -270,22 +277,24 @@ def grade_one(entry: submissions.Entry, student: str, options: Options) -> Submi
     failures = []
     for _ in range(TRIES):
         try:
-            questions, cell_errors, run_notes = _run(data, exercise, options)
+            questions, cell_errors, kernel_events, run_notes = _run(data, exercise, options)
             break
         except GraderFailure as err:
             failures.append(str(err))
+            log = err.log
     else:
         return Submission(**base, exercise=exercise, status="error", score=0,
                           max_score=_max(exercise), questions=[], answers=written,
                           sha256=submissions.digest(data),
                           notes=[f"not graded: {failures[-1]} (tried {TRIES} times)"],
-                          seconds=round(time.perf_counter() - t0, 2))  # fmt: skip
+                          seconds=round(time.perf_counter() - t0, 2), log=log)  # fmt: skip
     if failures:
         notes.append(f"graded on try {len(failures) + 1}: {failures[0]}")
     return Submission(
         **base, exercise=exercise, status="graded",
         score=sum(q["points"] for q in questions), max_score=_max(exercise),
-        questions=questions, cell_errors=cell_errors, notes=notes + run_notes, answers=written,
+        questions=questions, cell_errors=cell_errors, kernel_events=kernel_events,
+        notes=notes + run_notes, answers=written,
         seconds=round(time.perf_counter() - t0, 2), sha256=submissions.digest(data),
     )  # fmt: skip
 

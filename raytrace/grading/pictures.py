@@ -34,7 +34,7 @@ from .rayprobe import ray_parts
 
 WIDTH, HEIGHT = 160, 90  # small: a render in under a second on a laptop
 SAMPLES, DEPTH = 8, 8
-PRACTICE_SAMPLES = 4  # the practice pictures are the task's 400 x 225: fewer samples, same time
+PRACTICE_SAMPLES = 4  # the practice pictures are the task's 400 x 225: fewer samples each
 # The jitter panels: a small camera whose pixels are drawn as squares, many samples in each.
 GRID_WIDTH, GRID_HEIGHT, GRID_SAMPLES = 5, 3, 48
 WIDE = {
@@ -173,7 +173,7 @@ def _show_panel(ax, make, label: str) -> None:
             panel.draw(ax)
         ax.set_title(label, fontsize=10)
         if panel.note:
-            ax.text(0.5, -0.03, panel.note, ha="center", va="top", fontsize=8, wrap=True,
+            ax.text(0.5, -0.03, panel.note, ha="center", va="top", fontsize=7.5,
                     transform=ax.transAxes)  # fmt: skip
     except NotImplementedError:
         ax.set_axis_off()
@@ -274,8 +274,8 @@ def samples_panel(camera, origin, direction) -> Panel:
         ax.set_aspect("equal")
 
     note = (
-        f"offset from its pixel's centre, in pixels: {_range('x', offset[..., 0])}, "
-        f"{_range('y', offset[..., 1])}" + (f"; {keys_shared}" if keys_shared else "")
+        f"offsets from each pixel's centre (+), in pixels:\n{_range('x', offset[..., 0])}, "
+        f"{_range('y', offset[..., 1])}" + (f"\n{keys_shared}" if keys_shared else "")
     )
     return Panel(draw=draw, note=note)
 
@@ -313,9 +313,9 @@ def lens_panel(camera, origin, direction) -> Panel:
 
     r = np.linalg.norm(lens, axis=-1)
     note = (
-        f"ray origins in units of the disk's radius: |p| up to {np.nanmax(r):.2f}, mean |p|² "
-        f"{np.nanmean(r * r):.2f} (uniform: 0.50); off the lens plane by up to {off_plane:.2g}; "
-        "colour: the pixel jitter along u"
+        f"ray origins, in disk radii: |p| up to {np.nanmax(r):.2f}, mean |p|² {np.nanmean(r * r):.2f}"
+        f" (uniform: 0.50)\noff the lens plane by up to {off_plane:.2g}; colour: the pixel "
+        "jitter along u"
     )
     return Panel(draw=draw, note=note)
 
@@ -330,11 +330,21 @@ def _pixel_rays(get_ray, camera, samples: int = GRID_SAMPLES, seed: int = 1):
     h, w = camera.image_height, camera.image_width
     keys = key_grid((h, w, samples), seed)
     per_key = jax.vmap(get_ray, in_axes=(None, 0, None, None))
-    rays = [[per_key(camera, keys[j, i], i, j) for i in range(w)] for j in range(h)]
-    parts = [[ray_parts(ray) for ray in row] for row in rays]
-    origin = np.array([[np.broadcast_to(o, d.shape) for o, d in row] for row in parts])
-    direction = np.array([[d for _, d in row] for row in parts])
-    return origin, direction
+    try:
+        per_pixel = jax.vmap(jax.vmap(per_key, (None, 0, 0, None)), (None, 0, None, 0))
+        origin, direction = ray_parts(per_pixel(camera, keys, jnp.arange(w), jnp.arange(h)))
+    except NotImplementedError:
+        raise
+    except Exception:  # noqa: BLE001 - pixel by pixel, for a function that only vmaps over keys
+        parts = [[ray_parts(per_key(camera, keys[j, i], i, j)) for i in range(w)] for j in range(h)]
+        origin = np.array([[np.broadcast_to(o, d.shape) for o, d in row] for row in parts])
+        direction = np.array([[d for _, d in row] for row in parts])
+    return np.broadcast_to(origin, direction.shape), direction
+
+
+def _once(make):
+    """``make()`` computed on the first call only: two panels drawn from the same rays."""
+    return functools.cache(make)
 
 
 # --- one per exercise ----------------------------------------------------------------------------
@@ -372,7 +382,7 @@ def show_viewport(viewport_vectors, pixel_grid):
     beside(
         lambda: render_camera(camera_from_parts(WIDE, vectors=viewport_vectors, grid=pixel_grid)),
         lambda: render_camera(reference_camera()),
-        "your viewport_vectors and pixel_grid; below, your pixel centres over the true pixels",
+        "your viewport_vectors and pixel_grid;\nbelow, your pixel centres over the true pixels",
         rows=[(
             lambda: grid(camera_from_parts(WIDE, GRID_WIDTH, GRID_HEIGHT,
                                            vectors=viewport_vectors, grid=pixel_grid)),
@@ -406,7 +416,7 @@ def show_sample_square(sample_square, count: int = 400):
             ax.set_ylim(1.6, -1.6)
             ax.set_aspect("equal")
 
-        note = f"{_range('dx', offsets[:, 0])}, {_range('dy', offsets[:, 1])} (the pixel: -0.50 to +0.50)"
+        note = f"{_range('dx', offsets[:, 0])}, {_range('dy', offsets[:, 1])}\n(the pixel: -0.50 to +0.50)"
         return Panel(draw=draw, note=note)
 
     beside(
@@ -423,7 +433,7 @@ def show_get_ray(get_ray):
     beside(
         lambda: samples_panel(camera, *_pixel_rays(get_ray, camera)),
         lambda: samples_panel(camera, *_pixel_rays(rtcamera.get_ray, camera)),
-        f"{GRID_SAMPLES} rays of get_ray per pixel of a {GRID_WIDTH} x {GRID_HEIGHT} image: "
+        f"{GRID_SAMPLES} rays of get_ray per pixel of a {GRID_WIDTH} x {GRID_HEIGHT} image:\n"
         "each colour should fill its own square",
         row_height=2.6,
     )
@@ -440,8 +450,8 @@ def show_camera_rays(camera_rays):
     beside(
         lambda: render_rays(camera_rays(camera, jax.random.key(1), SAMPLES)),
         lambda: render_rays(library_rays(camera)),
-        f"your camera_rays, {SAMPLES} samples per pixel; below, where the rays of a "
-        f"{GRID_WIDTH} x {GRID_HEIGHT} image land",
+        f"your camera_rays, {SAMPLES} samples per pixel;\nbelow, where the rays of a "
+        f"{GRID_WIDTH} x {GRID_HEIGHT} image cross the viewport",
         rows=[(
             lambda: grid(camera_rays),
             lambda: grid(lambda cam, key, spp: library_rays(cam, 2, spp)),
@@ -486,7 +496,7 @@ def practice_overlay(task: str, camera) -> tuple[object, str]:
             if depth[0] > 0:
                 ax.plot(x, y, "x", color="red", ms=8, mew=2)
 
-        return draw, f"glass ball's centre (x): {off:.1f} pixels from the image centre (goal: 1)"
+        return draw, f"the glass ball's centre (x) is {off:.1f} pixels\nfrom the image centre (goal: 1)"
     if task == "frame_all_three_balls":
         boxes = {name: ball_outline(camera, name) for name in BALLS}
         out = [n for n, b in boxes.items() if b is None or b[0].min() < 0 or b[1].min() < 0
@@ -500,7 +510,9 @@ def practice_overlay(task: str, camera) -> tuple[object, str]:
             ax.set_xlim(-0.5, width - 0.5)
             ax.set_ylim(height - 0.5, -0.5)
 
-        return draw, ("cut off by an edge: " + ", ".join(out)) if out else "no ball is cut off"
+        return draw, (
+            ("cut off by an edge: " + ", ".join(out)) if out else "no ball is cut off"
+        ) + "\n(white: each ball's outline box)"
     if task == "metal_ball_fills_80_percent":
         outline = ball_outline(camera, "metal")
         if outline is None:
@@ -511,15 +523,14 @@ def practice_overlay(task: str, camera) -> tuple[object, str]:
             for edge in (top, bottom):
                 ax.axhline(edge, color="white", lw=1)
             middle = (top + bottom) / 2
-            for fraction in (0.77, 0.83):
-                for sign in (-1, 1):
-                    ax.axhline(middle + sign * fraction * height / 2, color="red", lw=0.6,
-                               ls=":")  # fmt: skip
+            for sign in (-1, 1):  # where the edges may be: 77% to 83% of the height apart
+                ax.axhspan(middle + sign * 0.385 * height, middle + sign * 0.415 * height,
+                           color="red", alpha=0.35, lw=0)  # fmt: skip
             ax.set_ylim(height - 0.5, -0.5)
 
         return draw, (
-            f"the metal ball spans {(bottom - top) / height:.1%} of the height (white lines); "
-            "goal 77% to 83% (red, dotted)"
+            f"the metal ball's edges (white) are {(bottom - top) / height:.1%} of the height "
+            "apart;\nthe goal, 77% to 83%, puts them in the red bands"
         )
     if task == "upside_down":
         center, radius = BALLS["blue"]
@@ -530,7 +541,7 @@ def practice_overlay(task: str, camera) -> tuple[object, str]:
                 ax.annotate("", xy=(x[1], y[1]), xytext=(x[0], y[0]),
                             arrowprops=dict(arrowstyle="-|>", color="red", lw=2))  # fmt: skip
 
-        return draw, "red arrow: the world's up, from the blue ball's centre"
+        return draw, "red arrow: the world's up,\nfrom the blue ball's centre to its top"
     return None, ""
 
 
@@ -551,7 +562,7 @@ def show_practice(task):
         return picture(reference)
 
     beside(lambda: picture(task()), theirs, f"{task.__name__}, {IMAGE_WIDTH} x {IMAGE_HEIGHT}",
-           row_height=3.2)  # fmt: skip
+           row_height=3.4)  # fmt: skip
 
 
 def show_defocus(defocus_disk, defocus_ray):
@@ -570,22 +581,16 @@ def show_defocus(defocus_disk, defocus_ray):
         return render_rays(rays(camera, keys, jnp.arange(w), jnp.arange(h)))
 
     small = dataclasses.replace(grid_camera(**LENS), defocus=True)
-
-    def lens(get_ray, camera):
-        return lens_panel(small, *_pixel_rays(get_ray, camera))
-
-    def pixels(get_ray, camera):
-        return samples_panel(small, *_pixel_rays(get_ray, camera))
-
+    yours = _once(lambda: _pixel_rays(defocus_ray, student_camera(GRID_WIDTH, GRID_HEIGHT)))
+    reference = _once(lambda: _pixel_rays(rtcamera.get_ray, small))
     beside(
         mine,
         lambda: render_rays(library_rays(reference_camera(**LENS))),
-        "defocus_angle 10, focus_dist 3.4 with your defocus_disk and defocus_ray; below, where "
-        "the rays start on the lens and where they cross the focus plane",
+        "defocus_angle 10, focus_dist 3.4 with your defocus_disk and defocus_ray;\nbelow, where "
+        f"the rays of a {GRID_WIDTH} x {GRID_HEIGHT} image start on the lens and cross the focus plane",
         rows=[
-            (lambda: lens(defocus_ray, student_camera(GRID_WIDTH, GRID_HEIGHT)),
-             lambda: lens(rtcamera.get_ray, small)),
-            (lambda: pixels(defocus_ray, student_camera(GRID_WIDTH, GRID_HEIGHT)),
-             lambda: pixels(rtcamera.get_ray, small)),
-        ],  # fmt: skip
+            (lambda: lens_panel(small, *yours()), lambda: lens_panel(small, *reference())),
+            (lambda: samples_panel(small, *yours()), lambda: samples_panel(small, *reference())),
+        ],
+        row_height=3.1,
     )

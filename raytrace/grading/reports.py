@@ -43,6 +43,9 @@ def feedback_text(sub: Submission) -> str:
     if sub.cell_errors:
         lines.append("Cells that failed:")
         lines += [f"  cell {e['cell']}: {e['error']}" for e in sub.cell_errors]
+    if sub.kernel_events:
+        lines.append("While the cells ran:")
+        lines += [f"  {e}" for e in sub.kernel_events]
     if sub.notes:
         lines.append("Grader notes:")
         lines += [f"  {n}" for n in sub.notes]

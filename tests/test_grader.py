@@ -1,0 +1,292 @@
+"""The batch grader, fast: what it reads, whom it believes, what it writes (no real kernels).
+
+The worker is swapped for ``hostile_worker.py`` (a compromised sandbox) where the grader's trust
+is the point, and the checks run in process where the library's answer is. The same attacks
+against real sandboxed kernels are in ``test_notebooks.py``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import raytrace as rt
+from raytrace.grading import grader, plain, registry, reports, run_question, submissions
+
+ROOT = Path(__file__).resolve().parents[1]
+HOSTILE = [sys.executable, str(Path(__file__).with_name("hostile_worker.py"))]
+
+
+def student_notebook(exercise: str = "01-camera-basis") -> bytes:
+    return (ROOT / "exercises" / f"{exercise}.ipynb").read_bytes()
+
+
+def options(mode: str, **kw) -> grader.Options:
+    return grader.Options(sandbox=None, timeout=2.0, submission_seconds=20.0,
+                          worker=[*HOSTILE, mode], **kw)  # fmt: skip
+
+
+def grade_file(tmp_path: Path, mode: str, data: bytes | None = None, **kw) -> grader.Submission:
+    path = tmp_path / "01-camera-basis.ipynb"
+    path.write_bytes(data if data is not None else student_notebook())
+    return grader.grade_one(submissions.Entry(path, path.name), "s1", options(mode, **kw))
+
+
+# --- nothing the sandbox says earns a point ------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["forge", "junk", "honest-zero"])
+def test_a_compromised_worker_earns_nothing_and_the_grade_completes(tmp_path, mode):
+    sub = grade_file(tmp_path, mode)
+    assert sub.status == "graded"
+    assert sub.score == 0 and sub.max_score == registry.exercise("01")[0].max_points
+    assert all(q["points"] == 0 for q in sub.questions)
+    assert "1000" not in json.dumps(sub.questions) + reports.summary_csv([sub])
+
+
+def test_a_worker_that_goes_quiet_is_stopped_within_the_submission_budget(tmp_path):
+    sub = grade_file(tmp_path, "silent")
+    assert sub.status == "graded" and sub.score == 0
+    assert sub.seconds < 40  # the 20 s budget, plus the grader's own margins
+    assert any("never finished running its cells" in n for n in sub.notes)
+
+
+def test_a_grader_side_failure_is_retried_then_reported_never_a_zero(tmp_path):
+    sub = grade_file(tmp_path, "never-starts")
+    assert sub.status == "error"
+    assert sub.notes and sub.notes[0].startswith("not graded:")
+    assert "tried 3 times" in sub.notes[0]
+    row = next(csv.DictReader(io.StringIO(reports.summary_csv([sub]))))
+    assert row["status"] == "error" and row["score"] == ""  # blank, not 0
+    canvas = list(csv.reader(io.StringIO(reports.canvas_csv([sub]))))
+    assert canvas[1][1] == ""
+    assert "Kernel didn't respond" not in reports.summary_csv([sub])  # no kernel log noise
+
+
+def test_a_flaky_start_is_retried_and_graded(tmp_path):
+    counter = tmp_path / "tries"
+    sub = grade_file(tmp_path, f"flaky={counter}")
+    assert sub.status == "graded" and counter.read_text() == "2"
+    assert any("graded on try 2" in n for n in sub.notes)
+
+
+# --- what is read, and as which exercise ------------------------------------------------------------
+
+
+def test_links_fifos_devices_and_non_notebooks_are_refused_without_reading_them(tmp_path):
+    folder = tmp_path / "class"
+    folder.mkdir()
+    secret = tmp_path / "private.txt"
+    secret.write_text("the instructor's private notes")
+    (folder / "link-to-private.ipynb").symlink_to(secret)
+    (folder / "link-to-zero.ipynb").symlink_to("/dev/zero")
+    classmate = folder / "classmate.ipynb"
+    classmate.write_bytes(student_notebook())
+    (folder / "link-to-classmate.ipynb").symlink_to(classmate)
+    os.mkfifo(folder / "01-camera-basis.ipynb")
+    (folder / "not-json.ipynb").write_text("{{{{")
+    (folder / "deep.ipynb").write_text("[" * 100_000 + "]" * 100_000)
+    names = {e.name: e for e in submissions.find([folder])}
+    assert set(names) >= {"link-to-private.ipynb", "01-camera-basis.ipynb", "deep.ipynb"}
+    for name in ("link-to-private.ipynb", "link-to-zero.ipynb", "link-to-classmate.ipynb",
+                 "01-camera-basis.ipynb", "not-json.ipynb", "deep.ipynb"):  # fmt: skip
+        sub = grader.grade_one(names[name], name, options("forge"))
+        assert sub.status == "refused" and sub.score == 0, name
+        assert sub.notes[0].startswith("not graded:")
+        assert "private notes" not in reports.feedback_text(sub)
+
+
+def test_the_instructor_s_exercise_wins_and_a_mismatch_is_noted(tmp_path):
+    nb = json.loads(student_notebook("01-camera-basis"))
+    entry = submissions.Entry(tmp_path / "01-camera-basis.ipynb", "01-camera-basis.ipynb")
+    exercise, notes = submissions.exercise_of(nb, entry, "06-defocus-blur")
+    assert exercise == "06-defocus-blur" and "metadata says 01-camera-basis" in notes[0]
+    nb["metadata"]["raytrace"]["exercise"] = []  # not a name: ignored, not a crash
+    assert submissions.exercise_of(nb, entry, None) == ("01-camera-basis", [])
+    nb["metadata"] = "nonsense"
+    entry = submissions.Entry(tmp_path / "hw.ipynb", "hw.ipynb")
+    assert submissions.exercise_of(nb, entry, None) == (None, [])
+
+
+def test_same_named_submissions_get_distinct_ids_and_feedback_files(tmp_path):
+    for folder in ("a", "b", "c"):
+        (tmp_path / folder).mkdir()
+    for rel in ("a/hw.ipynb", "b/hw.ipynb", "c/hw-2.ipynb", "a__hw.ipynb"):
+        (tmp_path / rel).write_bytes(student_notebook())
+    entries = submissions.find([tmp_path])
+    ids = [submissions.student_of(e, None) for e in entries]
+    assert sorted(ids) == ["a/hw", "a__hw", "b/hw", "c/hw-2"]
+    names = submissions.file_names(ids)
+    assert len(set(n.lower() for n in names)) == 4
+    roster = tmp_path / "roster.csv"
+    roster.write_text("pattern,student_id\na,jane\nb/*,joe\n")
+    rows = submissions.read_roster(roster)
+    by_name = {e.name: submissions.student_of(e, rows) for e in entries}
+    assert by_name["a/hw.ipynb"] == "jane" and by_name["b/hw.ipynb"] == "joe"
+    assert by_name["c/hw-2.ipynb"] is None  # not on the roster: said so, not guessed
+    bad = tmp_path / "bad.csv"
+    bad.write_text("only-one-column\n")
+    with pytest.raises(submissions.RosterError, match="bad.csv:1"):
+        submissions.read_roster(bad)
+
+
+# --- the library's answer is not the student's ---------------------------------------------------------
+
+
+def test_handing_the_step_to_the_library_scores_zero_and_says_why():
+    from raytrace.grading.ex01_camera_basis import reference
+
+    basis = registry.question("camera_basis")
+    for fn in (rt.camera_basis, reference, lambda f, a, v: rt.camera_basis(f, a, v)):
+        result = run_question(basis, fn)
+        assert result.points == 0
+        assert "library's own" in result.note
+    result = run_question(registry.question("get_ray"), lambda c, k, i, j: rt.get_ray(c, k, i, j))
+    assert result.points == 0 and "raytrace.camera.get_ray" in result.note
+    u, v, w = rt.camera_basis((0, 0, 0), (0, 0, -1), (0, 1, 0))  # the tripwires are gone again
+    assert float(u[0]) == 1.0
+
+
+def test_sys_exit_or_keyboard_interrupt_in_a_function_costs_only_that_check():
+    basis = registry.question("camera_basis")
+
+    def exits_far_from_the_origin(lookfrom, lookat, vup):
+        if float(abs(lookfrom[0])) > 100:
+            raise SystemExit(3)
+        return _solution(lookfrom, lookat, vup)
+
+    def interrupted(lookfrom, lookat, vup):
+        raise KeyboardInterrupt
+
+    result = run_question(basis, exits_far_from_the_origin)
+    assert 0 < result.points < result.max_points
+    assert "sys.exit(3)" in json.dumps(result.to_dict()) or result.to_dict()["hidden_checks"]
+    assert run_question(basis, interrupted).points == 0  # and the test run goes on
+
+
+def _solution(lookfrom, lookat, vup):
+    import jax.numpy as jnp
+
+    w = (lookfrom - lookat) / jnp.linalg.norm(lookfrom - lookat)
+    u = jnp.cross(vup, w)
+    u = u / jnp.linalg.norm(u)
+    return u, jnp.cross(w, u), w
+
+
+# --- plain data only ------------------------------------------------------------------------------
+
+
+def test_plain_data_round_trips_what_answers_are_made_of():
+    import jax
+    import numpy as np
+
+    value = (rt.Ray(np.ones(3, np.float32), np.arange(3.0)), {"k": [1, 2.5, True, None]},
+             jax.random.key(3), np.int32(4))  # fmt: skip
+    back = plain.to_plain(value)
+    assert back[0].origin.dtype == np.float32 and list(back[0].direction) == [0.0, 1.0, 2.0]
+    origin, direction = back[0]  # a NamedTuple still unpacks
+    assert back[1] == {"k": [1, 2.5, True, None]}
+    assert np.array_equal(jax.random.key_data(back[2]), jax.random.key_data(jax.random.key(3)))
+    assert back[3] == 4 and back[3].dtype == np.int32
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [{"array": [2], "dtype": "float64", "data": "AAAA"}, {"array": [-1], "dtype": "int8", "data": ""},
+     {"array": [1], "dtype": "object", "data": ""}, {"py": [1, 2]}, {"seq": {"a": 1}},
+     {"key": "evil", "data": {"array": [2], "dtype": "uint32", "data": "AAAAAAAAAAA="}},
+     {"nope": 1}, [1, 2], "text", {"array": [10**6, 10**6], "dtype": "float64", "data": ""}],
+)  # fmt: skip
+def test_malformed_plain_data_is_refused_by_name(bad):
+    with pytest.raises(plain.PlainError):
+        plain.decode(bad)
+
+
+@given(st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+    lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=6), kids, max_size=4),
+    max_leaves=30,
+))  # fmt: skip
+def test_decode_never_fails_other_than_by_refusing(data):
+    try:
+        plain.decode(data)
+    except plain.PlainError:
+        pass
+
+
+# --- reports ------------------------------------------------------------------------------------
+
+
+def _graded_sub() -> grader.Submission:
+    def wrong(lookfrom, lookat, vup):
+        return (lookfrom, lookat, vup)
+
+    q = run_question(registry.question("camera_basis"), wrong).to_dict()
+    return grader.Submission(name="a/hw.ipynb", student="jane", exercise="01-camera-basis",
+                             status="graded", score=q["points"], max_score=q["max_points"],
+                             questions=[q], answers={"why-v-is-unit": "u and w are orthonormal"})  # fmt: skip
+
+
+def test_gradescope_results_follow_their_spec_with_hidden_checks_after_publishing():
+    results = reports.gradescope_results(_graded_sub())
+    assert results["tests"]
+    for test in results["tests"]:
+        assert set(test) == {"name", "score", "max_score", "output", "visibility"}
+    hidden = [t for t in results["tests"] if "hidden" in t["name"]]
+    assert hidden and all(t["visibility"] == "after_published" for t in hidden)
+    assert "u and w are orthonormal" in results["output"]
+
+
+def test_canvas_csv_has_the_student_the_total_and_each_maximum_in_its_header():
+    rows = list(csv.reader(io.StringIO(reports.canvas_csv([_graded_sub()]))))
+    assert rows[0][0] == "Student ID" and rows[0][1] == "Total (12)"
+    assert rows[0][2].startswith("camera_basis (") and rows[1][0] == "jane"
+
+
+def test_results_are_written_as_each_submission_finishes_and_resume_keeps_them(tmp_path):
+    folder = tmp_path / "class"
+    folder.mkdir()
+    for name in ("one.ipynb", "two.ipynb"):
+        (folder / name).write_bytes(student_notebook())
+    out = tmp_path / "grades"
+    opts = options("honest-zero", exercise="01-camera-basis")
+    seen = []
+
+    def progress(count, total, sub):
+        seen.append(sorted(p.name for p in (out / "feedback").iterdir()))
+
+    subs, written = grader_batch(folder, out, opts, progress)
+    assert len(seen[0]) == 1 and len(seen[1]) == 2  # each file on disk as it finished
+    assert len((out / "results.jsonl").read_text().splitlines()) == 2
+    assert json.loads(written["json"].read_text())["versions"]["raytrace"]
+    # a resumed batch keeps both without running them again (a worker that would fail)
+    again, _ = grader_batch(folder, out, options("never-starts", exercise="01-camera-basis"),
+                            None, resume=True)  # fmt: skip
+    assert [s.status for s in again] == ["graded", "graded"]
+
+
+def grader_batch(folder, out, opts, progress, resume=False):
+    from raytrace.grading import batch
+
+    return batch.grade_folder([str(folder)], out, opts, jobs=1, resume=resume, progress=progress)
+
+
+def test_written_answers_are_collected_from_the_file_itself(tmp_path):
+    nb = nbformat.v4.new_notebook()
+    cell = nbformat.v4.new_markdown_cell("Why?\n\n**Your answer:** because")
+    cell.metadata = {"raytrace": {"answer": "why-v-is-unit"}}
+    forged = nbformat.v4.new_markdown_cell("x")
+    forged.metadata = {"raytrace": {"answer": ["not", "an", "id"]}}
+    nb.cells = [cell, forged]
+    from raytrace.grading.notebooks import written_answers
+
+    assert written_answers(nb) == {"why-v-is-unit": "because"}
