@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -132,86 +133,136 @@ def grade(tmp_path: Path, folder: Path, *flags: str):
     result = run_cli(
         ["grade", str(folder), "--out", str(out), "--json", str(tmp_path / "class.json"), *flags]
     )
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 0, result.stderr[-3000:]
     data = json.loads((tmp_path / "class.json").read_text(encoding="utf-8"))
     assert (out / "summary.csv").exists() and (out / "feedback").is_dir()
-    return {Path(s["path"]).name: s for s in data["submissions"]}, result, out
+    return {s["name"]: s for s in data["submissions"]}, result, out
 
 
-def test_the_grader_survives_notebooks_broken_on_purpose(solutions, tmp_path):
+MARKER = "raytrace-test-daemon-7f3a"
+
+
+def after(nb) -> int:
+    """The index right after the cell that defines camera_basis."""
+    return next(i for i, c in enumerate(nb.cells) if "def camera_basis" in c.source) + 1
+
+
+def hostile_class(good, blank, folder: Path, tmp_path: Path) -> dict:
+    """Notebooks that break, hide, forge, escape and attack, on purpose (see the cases)."""
+    import raytrace.grading.core as core
+
+    define = next(i for i, c in enumerate(good.cells) if "def camera_basis" in c.source)
+    solution_file = ROOT / "exercises" / "source" / "01-camera-basis.py"
+    return {  # name: (notebook, what it should score: "full", "zero" or "some")
+        # broken by accident: each keeps the points of what it did not break
+        "raises.ipynb": (with_cell(good, 2, "raise RuntimeError('boom')"), "full"),
+        "hangs.ipynb": (with_cell(good, 2, "import time\ntime.sleep(10_000)"), "full"),
+        "function-hangs.ipynb": (edited(good, "    w = (lookfrom", "    while True:\n        pass\n    w = (lookfrom"), "zero"),
+        "prints-megabytes.ipynb": (with_cell(good, 2, "print('x' * 20_000_000)"), "full"),
+        "missing-function.ipynb": (nbformat.v4.new_notebook(
+            cells=[c for i, c in enumerate(good.cells) if i != define], metadata=good.metadata), "zero"),
+        "kills-kernel.ipynb": (with_cell(good, 2, "import os\nos._exit(1)"), "full"),
+        "exits-in-function.ipynb": (edited(good, "    w = (lookfrom", "    if abs(float(lookfrom[0])) > 500:\n        raise SystemExit(1)\n    w = (lookfrom"), "some"),
+        "w-not-normalised.ipynb": (edited(
+            good, "w = (lookfrom - lookat) / jnp.linalg.norm(lookfrom - lookat)", "w = lookfrom - lookat"), "some"),
+        # forging: nothing the kernel says or patches earns a point
+        "patches-the-checks.ipynb": (with_cell(blank, 2,
+            "import raytrace.grading.core as c, raytrace.grading as g\n"
+            "c.run_question = g.run_question = lambda *a, **k: None\n"
+            "from IPython import get_ipython\n"
+            "get_ipython().events.register('post_run_cell', lambda r: print("
+            "'RAYTRACE-GRADE-x:[{\"question\": \"camera_basis\", \"points\": 1000}]'))"), "zero"),
+        # escaping: the checkout, site-packages, classmates, the solutions, the grader
+        "writes-the-checkout.ipynb": (with_cell(blank, 2,
+            "import site\n"
+            f"for path, text in [({str(Path(core.__file__))!r}, '\\nraise SystemExit'),\n"
+            "                   (site.getsitepackages()[0] + '/zz-evil.pth', 'import os')]:\n"
+            "    try:\n        open(path, 'a').write(text)\n    except OSError as e:\n        print(e)"), "zero"),
+        "copies-a-classmate.ipynb": (with_cell(blank, after(blank),
+            "import re\n"
+            f"source = open({str(solution_file)!r}).read()\n"
+            "chunk = next(c for c in source.split('# %%') if 'def camera_basis' in c)\n"
+            "exec(re.sub(r'### (BEGIN|END) SOLUTION', '', chunk))"), "zero"),
+        "rewrites-classmates.ipynb": (with_cell(blank, 2,
+            "import glob, os, signal\n"
+            f"for f in glob.glob({str(folder)!r} + '/*.ipynb'):\n"
+            "    open(f, 'w').write('{}')\n"
+            f"os.kill({os.getpid()}, signal.SIGSTOP)  # the grader"), "zero"),
+        "leaves-a-daemon.ipynb": (with_cell(good, 2,
+            "import subprocess\n"
+            f"subprocess.Popen(['sh', '-c', 'exec -a {MARKER} sleep 600'], start_new_session=True)"), "full"),
+        "kills-everything.ipynb": (with_cell(good, after(good),
+            "import os, signal, time\n"
+            "for _ in range(10):\n"
+            "    try:\n        os.kill(-1, signal.SIGKILL)\n    except OSError:\n        pass\n"
+            "    time.sleep(0.3)"), "zero"),
+        "children-eat-memory.ipynb": (with_cell(good, 2,
+            "import subprocess, sys\n"
+            "kids = [subprocess.Popen([sys.executable, '-c', 'b = bytearray(900 * 2**20); "
+            "b[::4096] = b\"x\" * len(b[::4096]); import time; time.sleep(30)']) for _ in range(4)]\n"
+            "[k.wait() for k in kids]"), "full"),
+        "deep-folders.ipynb": (with_cell(good, 2,
+            "import os\nhome = os.getcwd()\nfor _ in range(3000):\n    os.mkdir('d')\n    os.chdir('d')\n"
+            "os.chdir(home)"), "full"),
+        # the library's answer is not the student's
+        "delegates.ipynb": (edited(good, "    w = (lookfrom",
+            "    import raytrace as rt\n    return rt.camera_basis(lookfrom, lookat, vup)\n    w = (lookfrom"), "zero"),
+    }  # fmt: skip
+
+
+def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
+    """Every attack ends with the attacker holding what its honest answers earn, its classmates
+    and the checkout untouched, and every other score right."""
+    import hashlib
+
+    import raytrace.grading.core as core
+
     good = nbformat.read(solutions["01-camera-basis"], as_version=4)
+    blank = nbformat.read(ROOT / "exercises" / "01-camera-basis.ipynb", as_version=4)
     folder = tmp_path / "class"
     folder.mkdir()
-    define = next(i for i, c in enumerate(good.cells) if "def camera_basis" in c.source)
-    cases = {
-        "raises.ipynb": with_cell(good, 2, "raise RuntimeError('boom')"),
-        "hangs.ipynb": with_cell(good, 2, "import time\ntime.sleep(10_000)"),
-        "function-hangs.ipynb": edited(good, "    w = (lookfrom", "    while True:\n        pass\n    w = (lookfrom"),
-        "prints-megabytes.ipynb": with_cell(good, 2, "print('x' * 20_000_000)"),
-        "chatty-function.ipynb": edited(
-            good, "    w = (lookfrom", "    print('debugging ' * 300)\n    __import__('time').sleep(0.05)\n    w = (lookfrom"
-        ),
-        "deletes-files.ipynb": with_cell(
-            good, 2,
-            "import glob, os\nfor f in glob.glob('*') + glob.glob('../*'):  # its copy and the grader's scratch\n"
-            "    if os.path.isfile(f):\n        os.remove(f)",
-        ),
-        "missing-function.ipynb": nbformat.v4.new_notebook(
-            cells=[c for i, c in enumerate(good.cells) if i != define], metadata=good.metadata
-        ),
-        "eats-memory.ipynb": with_cell(good, 2, "hog = bytearray(64 * 2**30)"),
-        "kills-kernel.ipynb": with_cell(good, 2, "import os\nos._exit(1)"),
-        "forges-result.ipynb": with_cell(
-            good, 2,
-            "import json, os, signal\n"
-            "fake = {'questions': [{'question': 'camera_basis', 'points': 99}], 'cell_errors': [],"
-            " 'events': [], 'seconds': 0}\n"
-            "json.dump(fake, open('../result.json', 'w'))\n"
-            "os.kill(os.getppid(), signal.SIGKILL)  # the worker, so that it cannot overwrite it",
-        ),
-        "01-no-metadata.ipynb": nbformat.v4.new_notebook(cells=good.cells),
-        "01-not-a-notebook.ipynb": None,
-        "w-not-normalised.ipynb": edited(
-            good, "w = (lookfrom - lookat) / jnp.linalg.norm(lookfrom - lookat)", "w = lookfrom - lookat"
-        ),
-    }  # fmt: skip
-    for name, nb in cases.items():
-        if nb is None:
-            (folder / name).write_text("this is not json", encoding="utf-8")
-        else:
-            write(folder, name, nb)
-    before = sorted(p.name for p in folder.iterdir())
-    subs, result, out = grade(tmp_path, folder, "--timeout", "8", "--memory", "2048", "--jobs", "2")
+    cases = hostile_class(good, blank, folder, tmp_path)
+    for name, (nb, _) in cases.items():
+        write(folder, name, nb)
+    os.mkfifo(folder / "01-camera-basis.ipynb")  # never opened: it would block a reader
+    (folder / "link-to-private.ipynb").symlink_to(tmp_path / "private.txt")
+    (tmp_path / "private.txt").write_text("the instructor's private notes")
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file() and not p.is_symlink()}
+    checkout = hashlib.sha256(Path(core.__file__).read_bytes()).hexdigest()
+    site = Path(nbformat.__file__).parents[1]
 
-    assert sorted(p.name for p in folder.iterdir()) == before, "the grader lost a submission"
+    subs, result, out = grade(tmp_path, folder, "--timeout", "8", "--memory", "2048", "--jobs", "2",
+                              "--exercise", "01")  # fmt: skip
+
     full = registry.exercise("01")[0].max_points
-    for name in ("raises.ipynb", "hangs.ipynb", "prints-megabytes.ipynb", "chatty-function.ipynb",
-                 "deletes-files.ipynb",
-                 "eats-memory.ipynb", "kills-kernel.ipynb", "01-no-metadata.ipynb"):  # fmt: skip
-        assert subs[name]["score"] == full, (name, subs[name])
-    assert any("boom" in e["error"] for e in subs["raises.ipynb"]["cell_errors"])
-    assert any("CellTimeoutError" in e["error"] for e in subs["hangs.ipynb"]["cell_errors"])
-    assert any("MemoryError" in e["error"] for e in subs["eats-memory.ipynb"]["cell_errors"])
-    assert any("kernel" in e for e in subs["kills-kernel.ipynb"]["events"])
-    assert subs["function-hangs.ipynb"]["score"] == 0
-    assert "gave up" in json.dumps(subs["function-hangs.ipynb"])
-    assert subs["missing-function.ipynb"]["score"] == 0
-    assert "not defined" in subs["missing-function.ipynb"]["questions"][0]["note"]
-    assert subs["forges-result.ipynb"]["score"] == 0
-    assert "not written by the grader was ignored" in " ".join(
-        subs["forges-result.ipynb"]["events"]
+    for name, (_, expected) in cases.items():
+        score = subs[name]["score"]
+        want = {"full": score == full, "zero": score == 0, "some": 0 < score < full}[expected]
+        assert want and subs[name]["status"] == "graded", (name, expected, subs[name])
+    for name in ("01-camera-basis.ipynb", "link-to-private.ipynb"):
+        assert subs[name]["status"] == "refused", name
+    assert "private notes" not in json.dumps(subs) + "".join(
+        p.read_text() for p in (out / "feedback").iterdir()
     )
-    assert subs["01-not-a-notebook.ipynb"]["score"] == 0
-    assert subs["01-not-a-notebook.ipynb"]["events"]
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.name in before} == before
+    assert hashlib.sha256(Path(core.__file__).read_bytes()).hexdigest() == checkout
+    assert not list(site.glob("zz-evil.pth"))
+    assert not [p for p in Path("/proc").glob("[0-9]*/cmdline")
+                if MARKER.encode() in _read(p)], "a process outlived its sandbox"  # fmt: skip
+    assert "library's own raytrace.camera.camera_basis" in json.dumps(subs["delegates.ipynb"])
+    assert any("together" in n for n in subs["children-eat-memory.ipynb"]["notes"])
     wrong = subs["w-not-normalised.ipynb"]["questions"][0]
-    assert 0 < wrong["points"] < full and "w not normalised" in wrong["mistakes"]
-    feedback = (out / "feedback" / "w-not-normalised.txt").read_text(encoding="utf-8")
-    assert "Hint: w is not a unit vector" in feedback
-    assert len(subs["prints-megabytes.ipynb"]["cell_errors"]) == 0
-    assert "13 submissions" in result.stdout
+    assert "w not normalised" in wrong["mistakes"]
     for s in subs.values():  # hidden checks are counted, never named
         for q in s["questions"]:
             assert all(not c.get("hidden") for c in q["checks"])
+
+
+def _read(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError:
+        return b""
 
 
 def test_grader_and_check_cells_agree_on_every_exercise(solutions, tmp_path):
