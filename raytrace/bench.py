@@ -38,8 +38,9 @@ import numpy as np
 
 from .batch import loop_render, orbit_cameras, render_batch_with_stats
 from .cache import default_cache_dir
+from .files import write_atomic
 from .render import render_per_ray_compiled, render_with_stats
-from .scene import Lambertian, Scene, Sphere, builtin_scene, scene_to_dict, write_atomic
+from .scene import Lambertian, Scene, builtin_scene, scene_to_dict
 
 
 @dataclasses.dataclass(frozen=True)
@@ -218,11 +219,11 @@ def _per_ray_rows(name, scene, config, ref, ref_mse):
 def diffuse_pinhole(scene: Scene) -> Scene:
     """``scene`` with every material made Lambertian (its albedo, or grey) and no defocus: the
     scene that specialisation is measured on."""
-    spheres = tuple(
-        Sphere(s.center, s.radius, Lambertian(getattr(s.material, "albedo", (0.7, 0.7, 0.7))))
-        for s in scene.spheres
-    )
-    return dataclasses.replace(scene, spheres=spheres).with_camera(defocus_angle=0.0)
+    objects = [
+        dataclasses.replace(o, material=Lambertian(getattr(o.material, "albedo", (0.7, 0.7, 0.7))))
+        for o in scene.objects  # every shape kind, not only spheres
+    ]
+    return scene.with_objects(objects).with_camera(defocus_angle=0.0)
 
 
 def _batch_rows(config, repeats=3):

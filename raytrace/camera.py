@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
+from . import frames
 from .ray import Ray
 from .sampling import disk_from_uniform
 from .vec import cross, unit
@@ -34,18 +35,19 @@ class Camera:
 
     ``image_width``, ``image_height`` and ``defocus`` are static: they fix array shapes and whether
     the kernel samples the defocus disk at all. Every float is a traced leaf, so moving or turning
-    the camera never recompiles a jitted render.
+    the camera never recompiles a jitted render. Each traced field says whether it is a point or
+    a vector (``frames``): that is how ``world.prepare`` moves it into the camera's own frame.
     """
 
-    center: jax.Array
-    pixel00_loc: jax.Array
-    pixel_delta_u: jax.Array
-    pixel_delta_v: jax.Array
-    u: jax.Array
-    v: jax.Array
-    w: jax.Array
-    defocus_disk_u: jax.Array
-    defocus_disk_v: jax.Array
+    center: jax.Array = frames.point()
+    pixel00_loc: jax.Array = frames.point()
+    pixel_delta_u: jax.Array = frames.vector()
+    pixel_delta_v: jax.Array = frames.vector()
+    u: jax.Array = frames.vector()
+    v: jax.Array = frames.vector()
+    w: jax.Array = frames.vector()
+    defocus_disk_u: jax.Array = frames.vector()
+    defocus_disk_v: jax.Array = frames.vector()
     image_width: int = dataclasses.field(metadata={"static": True})
     image_height: int = dataclasses.field(metadata={"static": True})
     defocus: bool = dataclasses.field(metadata={"static": True})

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from jax.typing import ArrayLike
 
-from .scene import write_atomic
+from .files import write_atomic
 
 
 def linear_to_gamma(linear: ArrayLike) -> np.ndarray:

@@ -1,54 +1,46 @@
 """Materials: how a ray that hits a surface scatters (or is absorbed).
 
-The book's ``material`` class hierarchy becomes a closed, tagged set (pbrt's habit): every sphere
-carries a ``kind`` code and the parameters of all three kinds in a struct of arrays. ``scatter``
-computes only the kinds a scene contains; which those are is static, decided when the kernel is
-traced, so a scene without glass does no Fresnel work at all.
+The book's three materials, each declared once in the material table (``kinds``): its scene-file
+fields (the host dataclass), its ``scatter`` and the random numbers that reads.
 
 * **Lambertian(albedo)**: direction ``normal + random_unit_vector()``, which is cosine-distributed
   about the normal; a direction that (almost) cancels becomes the normal.
-* **Metal(albedo, fuzz)**: mirror reflection perturbed by ``fuzz`` times a random unit vector;
-  absorbed when the perturbation pushes it below the surface.
+* **Metal(albedo, fuzz)**: mirror reflection perturbed by ``min(fuzz, 1)`` times a random unit
+  vector; absorbed when the perturbation pushes it below the surface.
 * **Dielectric(refraction_index)**: Snell refraction, or reflection when refraction is impossible
   (total internal reflection) or by chance with Schlick's reflectance.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike
 
-from .sampling import unit_vector_from_uniform
-from .sphere import HitRecord
+from .hittable import HitRecord
+from .kinds import MaterialKind, Samples, Scattered, register_material
 from .vec import dot, near_zero, unit
 
-LAMBERTIAN, METAL, DIELECTRIC = 0, 1, 2
-KIND_NAMES = ("lambertian", "metal", "dielectric")
+Vec3 = tuple[float, float, float]
 
 
-class Materials(NamedTuple):
-    """Per-sphere material parameters, ``n`` spheres: ``kind: [n]`` int32 (``LAMBERTIAN``,
-    ``METAL`` or ``DIELECTRIC``), ``albedo: [n, 3]``, ``fuzz: [n]`` (already ``min(fuzz, 1)``),
-    ``refraction_index: [n]``. Parameters of the other kinds are ignored."""
-
-    kind: jax.Array
-    albedo: jax.Array
-    fuzz: jax.Array
-    refraction_index: jax.Array
+@dataclasses.dataclass(frozen=True)
+class Lambertian:
+    albedo: Vec3 = dataclasses.field(metadata={"check": "color"})
 
 
-class Scattered(NamedTuple):
-    """``direction: [3]`` of the scattered ray, ``attenuation: [3]``, ``scattered``: False when
-    the ray was absorbed; ``refracted``: True when it crossed the surface (so the next ray knows
-    which side of it it travels on without asking a rounded dot product)."""
+@dataclasses.dataclass(frozen=True)
+class Metal:
+    albedo: Vec3 = dataclasses.field(metadata={"check": "color"})
+    fuzz: float = dataclasses.field(default=0.0, metadata={"check": "nonnegative"})
 
-    direction: jax.Array
-    attenuation: jax.Array
-    scattered: jax.Array
-    refracted: jax.Array = False
+
+@dataclasses.dataclass(frozen=True)
+class Dielectric:
+    # fill 1: the index other kinds' primitives carry, harmless in 1 / refraction_index
+    refraction_index: float = dataclasses.field(metadata={"check": "positive", "fill": 1.0})
 
 
 def reflect(v: ArrayLike, n: ArrayLike) -> jax.Array:
@@ -107,56 +99,38 @@ def scatter_dielectric(
     return Scattered(direction, jnp.ones_like(unit_direction), jnp.bool_(True), ~reflects)
 
 
-def scatter(
-    key: jax.Array,
-    materials: Materials,
-    ray_direction: jax.Array,
-    rec: HitRecord,
-    kinds: tuple[bool, bool, bool] = (True, True, True),
-) -> Scattered:
-    """Scatter one ray at ``rec`` by the material of the sphere it hit.
+def _lambertian(samples: Samples, ray_direction, rec: HitRecord, params) -> Scattered:
+    return scatter_lambertian(samples.unit_vector, rec, params["albedo"])
 
-    ``kinds`` (static) says which of lambertian, metal and dielectric the scene contains; the
-    others are not computed at all. Lambertian and metal share one random unit vector (a ray meets
-    only one material), and the dielectric its own uniform number.
-    """
-    index = jnp.maximum(rec.index, 0)
-    kind = materials.kind[index]
-    albedo = materials.albedo[index]
-    dtype = ray_direction.dtype
-    options: list[tuple[int, Scattered]] = []
-    # One draw from the key: two numbers for a random unit vector, one for the Fresnel choice.
-    needs_vector = kinds[LAMBERTIAN] or kinds[METAL]
-    u = jax.random.uniform(key, (2 * needs_vector + kinds[DIELECTRIC],), dtype)
-    if needs_vector:
-        sample = unit_vector_from_uniform(u[:2])
-    if kinds[LAMBERTIAN]:
-        options.append((LAMBERTIAN, scatter_lambertian(sample, rec, albedo)))
-    if kinds[METAL]:
-        fuzz = materials.fuzz[index]
-        options.append((METAL, scatter_metal(sample, ray_direction, rec, albedo, fuzz)))
-    if kinds[DIELECTRIC]:
-        ri = materials.refraction_index[index]
-        options.append((DIELECTRIC, scatter_dielectric(u[-1], ray_direction, rec, ri)))
-    if not options:
-        raise ValueError("scatter needs at least one material kind present")
-    _, result = options[-1]
-    for code, option in reversed(options[:-1]):
-        result = jax.tree.map(lambda a, b, c=code: jnp.where(kind == c, a, b), option, result)
-    return result
+
+def _metal(samples: Samples, ray_direction, rec: HitRecord, params) -> Scattered:
+    fuzz = jnp.minimum(params["fuzz"], 1.0)  # the book clamps fuzz to 1
+    return scatter_metal(samples.unit_vector, ray_direction, rec, params["albedo"], fuzz)
+
+
+def _dielectric(samples: Samples, ray_direction, rec: HitRecord, params) -> Scattered:
+    return scatter_dielectric(samples.uniform, ray_direction, rec, params["refraction_index"])
+
+
+LAMBERTIAN = register_material(
+    MaterialKind("lambertian", Lambertian, _lambertian, None, ("unit_vector",))
+)
+METAL = register_material(MaterialKind("metal", Metal, _metal, None, ("unit_vector",)))
+DIELECTRIC = register_material(
+    MaterialKind("dielectric", Dielectric, _dielectric, None, ("uniform",))
+)
 
 
 __all__ = [
     "DIELECTRIC",
-    "KIND_NAMES",
     "LAMBERTIAN",
     "METAL",
-    "Materials",
-    "Scattered",
+    "Dielectric",
+    "Lambertian",
+    "Metal",
     "reflect",
     "reflectance",
     "refract",
-    "scatter",
     "scatter_dielectric",
     "scatter_lambertian",
     "scatter_metal",

@@ -132,7 +132,7 @@ def _init(camera: Camera, world: World, plan: _Plan, lanes: int) -> Wavefront:
         finished=jnp.int32(0),
         segments=jnp.float32(0),
         image=jnp.zeros(
-            (_n_pixels(camera) * camera.center.shape[0], 3), world.spheres.radius.dtype
+            (_n_pixels(camera) * camera.center.shape[0], 3), world.dtype
         ),
     )
 
@@ -451,7 +451,7 @@ def _render_per_ray(camera, world, key, spp, max_depth):
         return total + jax.vmap(one_sample, in_axes=(0, None))(pixel, sample), None
 
     total, _ = jax.lax.scan(
-        add_sample, jnp.zeros((width * height, 3), world.spheres.radius.dtype), jnp.arange(spp)
+        add_sample, jnp.zeros((width * height, 3), world.dtype), jnp.arange(spp)
     )
     return (total / spp).reshape(height, width, 3).astype(jnp.float32)
 

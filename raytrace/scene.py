@@ -13,51 +13,25 @@ import difflib
 import json
 import math
 import os
-import tempfile
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .files import write_atomic
+from .hittable import SHAPES, shape_kind_of
+from .kinds import MATERIALS, kind_of
+from .material import Dielectric, Lambertian, Metal
+from .sphere import Sphere
+from .validate import CHECKS, SceneError, Vec3, integer, json_object, number, radiance, vec3
+
 FORMAT = "raytrace-scene/1"
 BUILTIN_SCENES = ("lesson_camera", "lesson_wide", "final_cover", "white_furnace")
 DEFAULT_SCENE = "lesson_camera"
 
-Vec3 = tuple[float, float, float]
-
-
-class SceneError(ValueError):
-    """A scene (file, dict or override) that cannot be rendered; the message names the key."""
-
 
 # --- the data -------------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class Lambertian:
-    albedo: Vec3
-
-
-@dataclasses.dataclass(frozen=True)
-class Metal:
-    albedo: Vec3
-    fuzz: float = 0.0
-
-
-@dataclasses.dataclass(frozen=True)
-class Dielectric:
-    refraction_index: float
-
-
-Material = Lambertian | Metal | Dielectric
-
-
-@dataclasses.dataclass(frozen=True)
-class Sphere:
-    center: Vec3
-    radius: float
-    material: Material
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,9 +74,28 @@ class CameraSettings:
 
 @dataclasses.dataclass(frozen=True)
 class Scene:
+    """The camera settings, the spheres, the sky, and the primitives of any other shape kind
+    (``shapes``; see ``hittable.SHAPES``). ``objects`` is every primitive, in table order."""
+
     camera: CameraSettings
     spheres: tuple[Sphere, ...]
     sky: Sky = GradientSky()
+    shapes: tuple = ()
+
+    @property
+    def objects(self) -> tuple:
+        """Every primitive, grouped by shape kind in the order of the shape table."""
+        groups = group_by_kind(self.spheres + tuple(self.shapes))
+        return tuple(o for objects in groups.values() for o in objects)
+
+    def with_objects(self, objects) -> Scene:
+        """A copy holding ``objects`` (primitives of any registered shape kind) instead."""
+        objects = tuple(objects)
+        spheres = tuple(o for o in objects if type(o) is Sphere)
+        others = tuple(o for o in objects if type(o) is not Sphere)
+        for o in others:
+            shape_kind_of(o)  # a clear error for something that is not a shape
+        return dataclasses.replace(self, spheres=spheres, shapes=others)
 
     def with_camera(self, **changes) -> Scene:
         """A copy with some camera settings replaced, validated (``SceneError`` names the key)."""
@@ -138,51 +131,12 @@ def _check_keys(obj: dict, path: str, required: set[str], optional: set[str]) ->
             raise SceneError(f"{path}{key}: missing required key")
 
 
-def _number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SceneError(f"{name}: expected a number, got {json.dumps(value)}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise SceneError(f"{name}: expected a finite number, got {value!r}")
-    return x
-
-
-def _integer(value: Any, name: str, minimum: int = 1) -> int:
-    if isinstance(value, float) and value.is_integer():
-        value = int(value)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise SceneError(f"{name}: expected a whole number, got {json.dumps(value)}")
-    if value < minimum:
-        raise SceneError(f"{name}: must be >= {minimum}, got {value}")
-    return value
-
-
-def _vec3(value: Any, name: str) -> Vec3:
-    if not isinstance(value, (list, tuple)) or len(value) != 3:
-        raise SceneError(f"{name}: expected 3 numbers, got {json.dumps(value, default=str)}")
-    return tuple(_number(x, f"{name}[{i}]") for i, x in enumerate(value))
-
-
-def _color(value: Any, name: str) -> Vec3:
-    rgb = _vec3(value, name)
-    for i, x in enumerate(rgb):
-        if not 0.0 <= x <= 1.0:
-            raise SceneError(f"{name}[{i}]: must be in [0, 1], got {x}")
-    return rgb
-
-
-def _sky_color(value: Any, name: str) -> Vec3:
-    rgb = _vec3(value, name)
-    for i, x in enumerate(rgb):
-        if x < 0:
-            raise SceneError(f"{name}[{i}]: must be >= 0, got {x}")
-    return rgb
-
-
-def _object(value: Any, name: str) -> dict:
-    if not isinstance(value, dict):
-        raise SceneError(f"{name}: expected an object, got {json.dumps(value, default=str)}")
-    return value
+def group_by_kind(objects) -> dict[str, list]:
+    """``{shape key: [primitives]}`` in the order of the shape table (every key present)."""
+    groups: dict[str, list] = {key: [] for key in SHAPES}
+    for o in objects:
+        groups[shape_kind_of(o).key].append(o)
+    return groups
 
 
 _CAMERA_KEYS = {
@@ -201,16 +155,16 @@ _CAMERA_KEYS = {
 
 
 def _camera_from_dict(obj: Any) -> CameraSettings:
-    obj = _object(obj, "camera")
+    obj = json_object(obj, "camera")
     _check_keys(obj, "camera.", {"image_width"}, _CAMERA_KEYS - {"image_width"})
-    width = _integer(obj["image_width"], "camera.image_width")
+    width = integer(obj["image_width"], "camera.image_width")
     aspect = height = None
     if "aspect_ratio" in obj:
-        aspect = _number(obj["aspect_ratio"], "camera.aspect_ratio")
+        aspect = number(obj["aspect_ratio"], "camera.aspect_ratio")
         if aspect <= 0:
             raise SceneError(f"camera.aspect_ratio: must be > 0, got {aspect}")
     if "image_height" in obj:
-        height = _integer(obj["image_height"], "camera.image_height")
+        height = integer(obj["image_height"], "camera.image_height")
     if aspect is None and height is None:
         raise SceneError("camera.aspect_ratio: missing (give aspect_ratio or image_height)")
     if aspect is not None and height is not None and height != max(1, int(width / aspect)):
@@ -219,12 +173,12 @@ def _camera_from_dict(obj: Any) -> CameraSettings:
             f"(which gives {max(1, int(width / aspect))})"
         )
     d = CameraSettings()
-    vfov = _number(obj.get("vfov", d.vfov), "camera.vfov")
+    vfov = number(obj.get("vfov", d.vfov), "camera.vfov")
     if not 0 < vfov < 180:
         raise SceneError(f"camera.vfov: must be between 0 and 180 degrees (exclusive), got {vfov}")
-    lookfrom = _vec3(obj.get("lookfrom", d.lookfrom), "camera.lookfrom")
-    lookat = _vec3(obj.get("lookat", d.lookat), "camera.lookat")
-    vup = _vec3(obj.get("vup", d.vup), "camera.vup")
+    lookfrom = vec3(obj.get("lookfrom", d.lookfrom), "camera.lookfrom")
+    lookat = vec3(obj.get("lookat", d.lookat), "camera.lookat")
+    vup = vec3(obj.get("vup", d.vup), "camera.vup")
     view = np.subtract(lookat, lookfrom)
     if not np.any(view):
         raise SceneError(f"camera.lookat: equals lookfrom {list(lookfrom)}; the view is undefined")
@@ -235,10 +189,10 @@ def _camera_from_dict(obj: Any) -> CameraSettings:
         raise SceneError(
             f"camera.vup: {list(vup)} is parallel to lookat - lookfrom; 'up' is undefined"
         )
-    defocus_angle = _number(obj.get("defocus_angle", d.defocus_angle), "camera.defocus_angle")
+    defocus_angle = number(obj.get("defocus_angle", d.defocus_angle), "camera.defocus_angle")
     if not 0 <= defocus_angle < 180:
         raise SceneError(f"camera.defocus_angle: must be >= 0 and < 180, got {defocus_angle}")
-    focus_dist = _number(obj.get("focus_dist", d.focus_dist), "camera.focus_dist")
+    focus_dist = number(obj.get("focus_dist", d.focus_dist), "camera.focus_dist")
     if focus_dist <= 0:
         raise SceneError(f"camera.focus_dist: must be > 0, got {focus_dist}")
     return CameraSettings(
@@ -251,65 +205,71 @@ def _camera_from_dict(obj: Any) -> CameraSettings:
         vup=vup,
         defocus_angle=defocus_angle,
         focus_dist=focus_dist,
-        samples_per_pixel=_integer(
+        samples_per_pixel=integer(
             obj.get("samples_per_pixel", d.samples_per_pixel), "camera.samples_per_pixel"
         ),
-        max_depth=_integer(obj.get("max_depth", d.max_depth), "camera.max_depth"),
+        max_depth=integer(obj.get("max_depth", d.max_depth), "camera.max_depth"),
     )
 
 
-def _material_from_dict(obj: Any, path: str) -> Material:
-    obj = _object(obj, path)
+def _fields_from_dict(cls, obj: dict, path: str, skip: tuple[str, ...] = ()) -> dict:
+    """The checked values of ``cls``'s fields (each declares a ``check``, see ``validate``)
+    from a scene-file object whose keys have been checked."""
+    values = {}
+    for f in dataclasses.fields(cls):
+        if f.name in skip or f.name not in obj:
+            continue
+        check = f.metadata["check"]
+        name = f"{path}.{f.name}"
+        values[f.name] = (
+            _material_from_dict(obj[f.name], name) if check == "material"
+            else CHECKS[check](obj[f.name], name)
+        )  # fmt: skip
+    return values
+
+
+def _keys_of(cls, extra: set[str] = frozenset()) -> tuple[set[str], set[str]]:
+    """``(required, optional)`` scene-file keys of a host dataclass: fields without a default
+    are required."""
+    fields = dataclasses.fields(cls)
+    required = {f.name for f in fields if f.default is dataclasses.MISSING} | set(extra)
+    return required, {f.name for f in fields} - required
+
+
+def _material_from_dict(obj: Any, path: str):
+    obj = json_object(obj, path)
     if "type" not in obj:
         raise SceneError(f"{path}.type: missing required key")
-    kind = obj["type"]
-    kinds = {"lambertian", "metal", "dielectric"}
-    if kind not in kinds:
+    name = obj["type"]
+    if name not in MATERIALS:
         raise SceneError(
-            f"{path}.type: unknown material {json.dumps(kind)}{_suggest(str(kind), kinds)}"
+            f"{path}.type: unknown material {json.dumps(name)}{_suggest(str(name), MATERIALS)}"
         )
-    if kind == "lambertian":
-        _check_keys(obj, f"{path}.", {"type", "albedo"}, set())
-        return Lambertian(_color(obj["albedo"], f"{path}.albedo"))
-    if kind == "metal":
-        _check_keys(obj, f"{path}.", {"type", "albedo"}, {"fuzz"})
-        fuzz = _number(obj.get("fuzz", 0.0), f"{path}.fuzz")
-        if fuzz < 0:
-            raise SceneError(f"{path}.fuzz: must be >= 0, got {fuzz}")
-        return Metal(_color(obj["albedo"], f"{path}.albedo"), fuzz)
-    _check_keys(obj, f"{path}.", {"type", "refraction_index"}, set())
-    ri = _number(obj["refraction_index"], f"{path}.refraction_index")
-    if ri <= 0:
-        raise SceneError(f"{path}.refraction_index: must be > 0, got {ri}")
-    return Dielectric(ri)
+    host = MATERIALS[name].host
+    required, optional = _keys_of(host, {"type"})
+    _check_keys(obj, f"{path}.", required, optional)
+    return host(**_fields_from_dict(host, obj, path))
 
 
-def _sphere_from_dict(obj: Any, path: str) -> Sphere:
-    obj = _object(obj, path)
-    _check_keys(obj, f"{path}.", {"center", "radius", "material"}, set())
-    radius = _number(obj["radius"], f"{path}.radius")
-    if radius <= 0:
-        raise SceneError(f"{path}.radius: must be > 0, got {radius}")
-    return Sphere(
-        _vec3(obj["center"], f"{path}.center"),
-        radius,
-        _material_from_dict(obj["material"], f"{path}.material"),
-    )
+def _shape_from_dict(kind, obj: Any, path: str):
+    obj = json_object(obj, path)
+    _check_keys(obj, f"{path}.", *_keys_of(kind.host))
+    return kind.host(**_fields_from_dict(kind.host, obj, path))
 
 
 def _sky_from_dict(obj: Any) -> Sky:
-    obj = _object(obj, "sky")
+    obj = json_object(obj, "sky")
     kind = obj.get("type")
     if kind == "gradient":
         _check_keys(obj, "sky.", {"type"}, {"bottom", "top"})
         d = GradientSky()
         return GradientSky(
-            _sky_color(obj.get("bottom", d.bottom), "sky.bottom"),
-            _sky_color(obj.get("top", d.top), "sky.top"),
+            radiance(obj.get("bottom", d.bottom), "sky.bottom"),
+            radiance(obj.get("top", d.top), "sky.top"),
         )
     if kind == "constant":
         _check_keys(obj, "sky.", {"type", "color"}, set())
-        return ConstantSky(_sky_color(obj["color"], "sky.color"))
+        return ConstantSky(radiance(obj["color"], "sky.color"))
     if kind is None:
         raise SceneError("sky.type: missing required key ('gradient' or 'constant')")
     raise SceneError(
@@ -319,20 +279,23 @@ def _sky_from_dict(obj: Any) -> Sky:
 
 def scene_from_dict(obj: Any) -> Scene:
     """Check a decoded ``raytrace-scene/1`` document and build the :class:`Scene`."""
-    obj = _object(obj, "scene")
-    _check_keys(obj, "", {"camera", "spheres"}, {"format", "sky"})
+    obj = json_object(obj, "scene")
+    _check_keys(obj, "", {"camera"}, {"format", "sky"} | set(SHAPES))
     if obj.get("format", FORMAT) != FORMAT:
         raise SceneError(f"format: expected {json.dumps(FORMAT)}, got {json.dumps(obj['format'])}")
     camera = _camera_from_dict(obj["camera"])
     sky = _sky_from_dict(obj["sky"]) if "sky" in obj else GradientSky()
-    spheres = obj["spheres"]
-    if not isinstance(spheres, list):
-        raise SceneError(f"spheres: expected a list, got {json.dumps(spheres, default=str)}")
-    if not spheres:
-        raise SceneError("spheres: the scene needs at least one sphere")
-    return Scene(
-        camera, tuple(_sphere_from_dict(s, f"spheres[{i}]") for i, s in enumerate(spheres)), sky
-    )
+    objects = []
+    for key, kind in SHAPES.items():
+        items = obj.get(key, [])
+        if not isinstance(items, list):
+            raise SceneError(f"{key}: expected a list, got {json.dumps(items, default=str)}")
+        objects += [_shape_from_dict(kind, x, f"{key}[{i}]") for i, x in enumerate(items)]
+    if not objects:
+        first = next(iter(SHAPES))
+        what = "sphere" if len(SHAPES) == 1 else f"shape ({', '.join(SHAPES)})"
+        raise SceneError(f"{first}: the scene needs at least one {what}")
+    return Scene(camera, (), sky).with_objects(objects)
 
 
 def _as_list(x):
@@ -340,12 +303,17 @@ def _as_list(x):
     return list(x) if isinstance(x, (list, tuple, np.ndarray)) else x
 
 
-def _material_to_dict(m: Material) -> dict:
-    if isinstance(m, Lambertian):
-        return {"type": "lambertian", "albedo": _as_list(m.albedo)}
-    if isinstance(m, Metal):
-        return {"type": "metal", "albedo": _as_list(m.albedo), "fuzz": m.fuzz}
-    return {"type": "dielectric", "refraction_index": m.refraction_index}
+def _fields_to_dict(obj) -> dict:
+    """A host dataclass (a material or a shape) as its scene-file object."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        out[f.name] = _material_to_dict(value) if f.name == "material" else _as_list(value)
+    return out
+
+
+def _material_to_dict(m) -> dict:
+    return {"type": kind_of(m).name, **_fields_to_dict(m)}
 
 
 def scene_to_dict(scene: Scene) -> dict:
@@ -374,15 +342,11 @@ def scene_to_dict(scene: Scene) -> dict:
             "bottom": _as_list(scene.sky.bottom),
             "top": _as_list(scene.sky.top),
         }
-    spheres = [
-        {
-            "center": _as_list(s.center),
-            "radius": s.radius,
-            "material": _material_to_dict(s.material),
-        }
-        for s in scene.spheres
-    ]
-    return {"format": FORMAT, "camera": camera, "sky": sky, "spheres": spheres}
+    doc = {"format": FORMAT, "camera": camera, "sky": sky}
+    for key, objects in group_by_kind(scene.spheres + tuple(scene.shapes)).items():
+        if objects or key == "spheres":
+            doc[key] = [_fields_to_dict(o) for o in objects]
+    return doc
 
 
 # --- files ----------------------------------------------------------------------------------
@@ -424,25 +388,6 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> None:
     """Write ``scene`` as JSON, atomically: a reader never sees a half-written file."""
     text = json.dumps(scene_to_dict(scene), indent=1) + "\n"
     write_atomic(Path(path), text.encode("utf-8"))
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file beside ``path``, then rename it into place."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 # --- the book's scenes ----------------------------------------------------------------------

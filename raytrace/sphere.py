@@ -20,39 +20,40 @@ Two float32 traps, and how this module avoids them:
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 
-from .ray import Ray, at
+from . import frames
+from .hittable import T_MIN, HitRecord, Interval, ShapeKind, register_shape
+from .ray import Ray
 from .vec import dot, unit
 
-T_MIN = 0.001
-"""The book's lower bound on ``t``: hits closer than this are ignored."""
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Spheres:
+    """``n`` spheres: ``center: [n, 3]``, ``radius: [n]``. A :class:`~raytrace.hittable.Shape`."""
+
+    center: jax.Array = frames.point()
+    radius: jax.Array = frames.scalar()
+
+    def nearest(self, ray: Ray, interval: Interval, leaving, inside, naive: bool):
+        return nearest(self, ray, leaving, interval.t_min, naive=naive, inside=inside,
+                       t_max=interval.t_max)  # fmt: skip
+
+    def surface(self, ray: Ray, t, p, index, leaving, interval: Interval, naive: bool):
+        return _surface(self, ray, t, p, index, leaving, interval.t_min, naive)
 
 
-class Spheres(NamedTuple):
-    """``n`` spheres: ``center: [n, 3]``, ``radius: [n]``."""
+@dataclasses.dataclass(frozen=True)
+class Sphere:
+    """One sphere of a scene (host side, Python floats): the scene file's ``spheres[i]``."""
 
-    center: jax.Array
-    radius: jax.Array
-
-
-class HitRecord(NamedTuple):
-    """The closest hit of one ray (leading batch axes allowed).
-
-    ``hit``: whether anything was hit; ``t``: its ray parameter (``inf`` on a miss); ``p``: the
-    point; ``normal``: unit normal facing *against* the ray; ``front_face``: whether the ray came
-    from outside; ``index``: which sphere (-1 on a miss).
-    """
-
-    hit: jax.Array
-    t: jax.Array
-    p: jax.Array
-    normal: jax.Array
-    front_face: jax.Array
-    index: jax.Array
+    center: tuple[float, float, float] = dataclasses.field(metadata={"check": "vec3"})
+    radius: float = dataclasses.field(metadata={"check": "positive"})
+    material: object = dataclasses.field(metadata={"check": "material"})
 
 
 def sphere_t(
@@ -61,27 +62,31 @@ def sphere_t(
     left: jax.Array,
     t_min: float = T_MIN,
     *,
-    textbook: bool = False,
+    naive: bool = False,
     inside: jax.Array | None = None,
+    t_max: float = jnp.inf,
 ) -> jax.Array:
-    """For one ray, the nearest ``t > t_min`` on each sphere, ``[n]`` (``inf`` where none).
+    """For one ray, the nearest ``t`` in ``(t_min, t_max)`` on each sphere, ``[n]`` (``inf``
+    where none).
 
-    ``left`` is the index of the sphere the ray starts on (-1 for a camera ray); ``inside``,
-    whether the ray travels into it, as the scatter that made the ray knows (by default it is
-    read off the direction, ``h > 0``, which rounding can get wrong for grazing rays). Written on
-    coordinate arrays (``center[:, 0]``, ...) so that, vmapped over a wavefront of rays, XLA fuses
-    the whole test into one loop over ``[rays, spheres]``. ``textbook=True`` is the book's own
-    test, without either fix (to show, in float32, what they fix).
+    ``left`` is the index of the sphere the ray leaves, the one it starts on (-1 for a camera
+    ray); ``inside``, whether the ray travels into it, as the scatter that made the ray knows (by
+    default it is read off the direction, ``h > 0``, which rounding can get wrong for grazing
+    rays). Written on coordinate arrays (``center[:, 0]``, ...) so that, vmapped over a wavefront
+    of rays, XLA fuses the whole test into one loop over ``[rays, spheres]``. ``naive=True`` is
+    the book's own test, without either fix (to show, in float32, what they fix).
     """
-    if textbook:
-        return textbook_sphere_t(spheres, ray, t_min)
-    near, far, hits_line, h = roots(spheres.center, spheres.radius, ray)
-    t = jnp.where(near > t_min, near, far)
-    # The sphere this ray leaves: only an inward ray meets it, at the far root.
-    inward = h > 0 if inside is None else inside
-    is_left = jnp.arange(spheres.radius.shape[-1]) == left
-    t = jnp.where(is_left, jnp.where(inward, far, jnp.inf), t)
-    return jnp.where(hits_line & (t > t_min), t, jnp.inf)
+    if naive:
+        t = naive_sphere_t(spheres, ray, t_min)
+    else:
+        near, far, hits_line, h = roots(spheres.center, spheres.radius, ray)
+        t = jnp.where(near > t_min, near, far)
+        # The sphere this ray leaves: only an inward ray meets it, at the far root.
+        inward = h > 0 if inside is None else inside
+        leaves = jnp.arange(spheres.radius.shape[-1]) == left
+        t = jnp.where(leaves, jnp.where(inward, far, jnp.inf), t)
+        t = jnp.where(hits_line & (t > t_min), t, jnp.inf)
+    return jnp.where(t < t_max, t, jnp.inf)
 
 
 def roots(center: jax.Array, radius: jax.Array, ray: Ray):
@@ -104,7 +109,7 @@ def roots(center: jax.Array, radius: jax.Array, ray: Ray):
     return s - half_chord, s + half_chord, disc >= 0, h
 
 
-def textbook_sphere_t(spheres: Spheres, ray: Ray, t_min: float = T_MIN) -> jax.Array:
+def naive_sphere_t(spheres: Spheres, ray: Ray, t_min: float = T_MIN) -> jax.Array:
     """The book's ``sphere::hit``: ``disc = h² - a c``, then ``(h ∓ sqrt(disc)) / a``."""
     oc = spheres.center - ray.origin
     a = dot(ray.direction, ray.direction)
@@ -123,7 +128,7 @@ def _xyz(v):
 
 
 BLOCK = 32
-"""Spheres per block when ``hit_spheres`` looks for the index of the nearest one."""
+"""Spheres per block when ``nearest`` looks for the index of the nearest one."""
 
 
 def _first_index(t_all: jax.Array, t: jax.Array) -> jax.Array:
@@ -132,7 +137,9 @@ def _first_index(t_all: jax.Array, t: jax.Array) -> jax.Array:
     return jnp.min(jnp.where(t_all == t, jnp.arange(n, dtype=jnp.int32), n))
 
 
-def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False, inside=None):
+def nearest(
+    spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, naive=False, inside=None, t_max=jnp.inf
+):
     """``(t, index)`` of the nearest sphere along one ray (``t = inf`` on a miss).
 
     With many spheres, finding *which* sphere is nearest costs as much as the test itself if it
@@ -140,7 +147,8 @@ def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False, in
     pass finds each block's nearest ``t`` (a plain float min, which vectorises), and only the
     winning block is tested again to find the sphere.
     """
-    t_all = sphere_t(spheres, ray, left, t_min, textbook=textbook, inside=inside)
+    options = {"naive": naive, "inside": inside, "t_max": t_max}
+    t_all = sphere_t(spheres, ray, left, t_min, **options)
     n = t_all.shape[-1]
     n_blocks = n // BLOCK
     if n_blocks < 2:
@@ -155,12 +163,30 @@ def nearest(spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, textbook=False, in
         jax.lax.dynamic_slice_in_dim(spheres.center, start, BLOCK),
         jax.lax.dynamic_slice_in_dim(spheres.radius, start, BLOCK),
     )
-    t_block = sphere_t(again, ray, left - start, t_min, textbook=textbook, inside=inside)
+    t_block = sphere_t(again, ray, left - start, t_min, **options)
     index = start + _first_index(t_block, jnp.min(t_block))
     if rest.shape[-1]:
         in_rest = jnp.min(rest) < jnp.min(block_min)
         index = jnp.where(in_rest, n_blocks * BLOCK + _first_index(rest, t), index)
     return t, index
+
+
+def _surface(spheres: Spheres, ray: Ray, t, p, index, left, t_min, naive):
+    """``(outward_normal, front_face)`` at the point ``p = at(ray, t)`` of sphere ``index``."""
+    center = spheres.center[index]
+    radius = spheres.radius[index]
+    if naive:  # the book: the normal from the radius, the side from a dot product
+        outward_normal = (p - center) / radius
+        return outward_normal, dot(ray.direction, outward_normal) < 0
+    # The unit normal of the very point the next ray starts from: a Lambertian bounce
+    # normal + unit vector then never points into the sphere it leaves, however far away.
+    # (A miss has no point: keep its made-up normal finite.)
+    outward_normal = unit(jnp.where(t < jnp.inf, p - center, jnp.ones_like(p)))
+    # The side from the root taken, not from the sign of a dot product that rounds to 0
+    # for tangent hits: the near root is the outside; the far root, or the sphere the ray
+    # leaves (only ever met from inside), is the inside.
+    near, _, _, _ = roots(center, radius, ray)
+    return outward_normal, (index != left) & (near > t_min)
 
 
 def hit_spheres(
@@ -169,41 +195,36 @@ def hit_spheres(
     left: jax.Array,
     t_min: float = T_MIN,
     *,
-    textbook: bool = False,
+    naive: bool = False,
     inside: jax.Array | None = None,
 ) -> HitRecord:
-    """The closest hit of one ray among all spheres (the book's ``hittable_list::hit``);
-    ``left`` and ``inside`` as for ``sphere_t``."""
-    t, index = nearest(spheres, ray, left, t_min, textbook=textbook, inside=inside)
-    hit = t < jnp.inf
-    t_safe = jnp.where(hit, t, 0.0)
-    p = at(ray, t_safe)
-    center = spheres.center[index]
-    radius = spheres.radius[index]
-    if textbook:  # the book: the normal from the radius, the side from a dot product
-        outward_normal = (p - center) / radius
-        front_face = dot(ray.direction, outward_normal) < 0
-    else:
-        # The unit normal of the very point the next ray starts from: a Lambertian bounce
-        # normal + unit vector then never points into the sphere it leaves, however far away.
-        # (A miss has no point: keep its made-up normal finite.)
-        outward_normal = unit(jnp.where(hit, p - center, jnp.ones_like(p)))
-        # The side from the root taken, not from the sign of a dot product that rounds to 0
-        # for tangent hits: the near root is the outside; the far root, or the sphere the ray
-        # leaves (only ever met from inside), is the inside.
-        near, _, _, _ = roots(center, radius, ray)
-        front_face = (index != left) & (near > t_min)
-    normal = jnp.where(front_face, outward_normal, -outward_normal)
-    return HitRecord(hit, t, p, normal, front_face, jnp.where(hit, index, -1).astype(jnp.int32))
+    """The closest hit of one ray among spheres alone (the world's ``hittable.nearest_hit``
+    with spheres only); ``left`` and ``inside`` as for ``sphere_t``."""
+    from .hittable import nearest_hit
+
+    return nearest_hit((spheres,), ray, Interval(t_min), left, inside, naive)
+
+
+def _pack(spheres: list) -> Spheres:
+    import numpy as np
+
+    centers = np.array([s.center for s in spheres], np.float64).reshape(-1, 3)
+    return Spheres(centers, np.array([s.radius for s in spheres], np.float64))
+
+
+SPHERES = register_shape(ShapeKind("spheres", Sphere, Spheres, _pack))
 
 
 __all__ = [
     "BLOCK",
+    "SPHERES",
     "T_MIN",
     "HitRecord",
+    "Sphere",
     "Spheres",
     "hit_spheres",
+    "naive_sphere_t",
     "nearest",
+    "roots",
     "sphere_t",
-    "textbook_sphere_t",
 ]

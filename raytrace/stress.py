@@ -235,21 +235,21 @@ def ball_reentries(scene: Scene, rays: int, *, naive=False, t_min=T_MIN, seed=0,
     pixel = jax.random.randint(k_pixel, (rays,), 0, camera.image_width * camera.image_height)
     keys = jax.random.split(k_camera, rays)
     counts = _reentries(
-        camera, world.spheres, pixel, keys, k_scatter, t_min, world.textbook, tuple(targets)
+        camera, world.shapes[0], pixel, keys, k_scatter, t_min, world.naive, tuple(targets)
     )
     return int(counts[0]), int(counts[1])
 
 
-@functools.partial(jax.jit, static_argnames=("textbook", "targets"))
-def _reentries(camera, spheres, pixel, keys, k_scatter, t_min, textbook, targets):
+@functools.partial(jax.jit, static_argnames=("naive", "targets"))
+def _reentries(camera, spheres, pixel, keys, k_scatter, t_min, naive, targets):
     ray = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
         camera, keys, pixel % camera.image_width, pixel // camera.image_width
     )
-    rec = jax.vmap(lambda r: hit_spheres(spheres, r, jnp.int32(-1), textbook=textbook))(ray)
+    rec = jax.vmap(lambda r: hit_spheres(spheres, r, jnp.int32(-1), naive=naive))(ray)
     dtype = camera.center.dtype
     sample = random_unit_vector(k_scatter, pixel.shape, dtype)
     out = jax.vmap(scatter_lambertian, in_axes=(0, 0, None))(sample, rec, jnp.full(3, 0.5, dtype))
-    again = jax.vmap(lambda o, d, i: sphere_t(spheres, Ray(o, d), i, t_min, textbook=textbook))(
+    again = jax.vmap(lambda o, d, i: sphere_t(spheres, Ray(o, d), i, t_min, naive=naive))(
         rec.p, out.direction, rec.index
     )
     reentered = rec.hit & (rec.index == 0) & jnp.any(jnp.isfinite(again[:, list(targets)]), -1)
@@ -283,8 +283,8 @@ def tangent_hits(size: Size) -> list[Result]:
         center = np.broadcast_to([0.0, 0.0, -distance], direction.shape)
         args = tuple(jnp.asarray(x, jnp.float32) for x in (center, 0 * direction, direction))
 
-        def back_faces(textbook, args=args):
-            rec = _hit_pairs(*args, textbook=textbook)
+        def back_faces(naive, args=args):
+            rec = _hit_pairs(*args, naive=naive)
             return int(np.sum(np.asarray(rec.hit & ~rec.front_face)))
 
         fixed, naive = _also_naive(size, back_faces)
@@ -301,13 +301,13 @@ def tangent_hits(size: Size) -> list[Result]:
     return results
 
 
-@functools.partial(jax.jit, static_argnames="textbook")
-def _hit_pairs(center, origin, direction, textbook=False):
+@functools.partial(jax.jit, static_argnames="naive")
+def _hit_pairs(center, origin, direction, naive=False):
     """``hit_spheres`` for ray ``k`` against a unit ball at ``center[k]`` alone."""
 
     def one(c, o, d):
         return hit_spheres(
-            Spheres(c[None], jnp.ones(1, c.dtype)), Ray(o, d), jnp.int32(-1), textbook=textbook
+            Spheres(c[None], jnp.ones(1, c.dtype)), Ray(o, d), jnp.int32(-1), naive=naive
         )
 
     return jax.vmap(one)(center, origin, direction)
@@ -337,8 +337,8 @@ def tangent_rays(size: Size) -> list[Result]:
         decidable = np.abs(closest - 1.0) > floor
         args = tuple(jnp.asarray(x, jnp.float32) for x in (center, origin, direction))
 
-        def wrong(textbook, args=args, truth=closest < 1.0, decidable=decidable):
-            hit = np.asarray(_hit_pairs(*args, textbook=textbook).hit)
+        def wrong(naive, args=args, truth=closest < 1.0, decidable=decidable):
+            hit = np.asarray(_hit_pairs(*args, naive=naive).hit)
             return int(np.sum((hit != truth) & decidable))
 
         fixed, naive = _also_naive(size, wrong)
@@ -355,8 +355,8 @@ def tangent_rays(size: Size) -> list[Result]:
     # Exactly tangent in float32: from (0, 1, 0) along -z past a unit ball at (0, 0, -5).
     args = (jnp.float32([[0, 0, -5]]), jnp.float32([[0, 1, 0]]), jnp.float32([[0, 0, -1]]))
 
-    def tangent_error(textbook):
-        rec = _hit_pairs(*args, textbook=textbook)
+    def tangent_error(naive):
+        rec = _hit_pairs(*args, naive=naive)
         return abs(float(rec.t[0]) - 5.0)
 
     fixed, naive = _also_naive(size, tangent_error)
@@ -921,10 +921,11 @@ def gradients(size: Size) -> list[Result]:
     )
 
     def radiance(centers):
-        w = dataclasses.replace(world, spheres=world.spheres._replace(center=centers))
+        balls = dataclasses.replace(world.shapes[0], center=centers)
+        w = dataclasses.replace(world, shapes=(balls, *world.shapes[1:]))
         return jax.vmap(lambda k, r: ray_color(w, k, r, 10))(keys[n:], rays)
 
-    centers = world.spheres.center
+    centers = world.shapes[0].center
     _, tangent = jax.jit(lambda c: jax.jvp(radiance, (c,), (jnp.ones_like(c),)))(centers)
     bad_forward = int(np.sum(~np.isfinite(np.asarray(tangent))))
     return [

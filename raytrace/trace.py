@@ -17,23 +17,23 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .material import scatter
+from .hittable import Interval
+from .kinds import emitted, scatter
 from .ray import Ray
 from .sky import sky_color
-from .sphere import hit_spheres
 from .world import World
 
 
 class Path(NamedTuple):
     """A light path being traced backwards from the camera.
 
-    ``ray``: the current segment; ``left``: the sphere it starts on (-1 for a camera ray);
-    ``inside``: whether it travels inside that sphere; ``throughput: [3]``: the product of
-    attenuations so far; ``depth``: bounces left.
+    ``ray``: the current segment; ``leaving``: the number of the primitive it starts on (-1 for
+    a camera ray); ``inside``: whether it travels inside that primitive; ``throughput: [3]``:
+    the product of attenuations so far; ``depth``: bounces left.
     """
 
     ray: Ray
-    left: jax.Array
+    leaving: jax.Array
     inside: jax.Array
     throughput: jax.Array
     depth: jax.Array
@@ -50,17 +50,20 @@ def camera_path(ray: Ray, max_depth) -> Path:
 def bounce(world: World, key: jax.Array, path: Path) -> tuple[Path, jax.Array, jax.Array]:
     """Trace one segment: ``(next_path, radiance, done)``.
 
-    ``radiance: [3]`` is what the path gathered this step (the sky times the throughput on a
-    miss, else 0); ``done`` is True when the path ended (missed, was absorbed, or ran out of
-    depth). The caller must not bounce a path with ``depth <= 0``.
+    ``radiance: [3]`` is what the path gathered this step, times the throughput: the sky on a
+    miss, else what the surface emits (0 unless the scene holds an emissive kind); ``done`` is
+    True when the path ended (missed, was absorbed, or ran out of depth). The caller must not
+    bounce a path with ``depth <= 0``.
     """
-    inside = None if world.textbook else path.inside
-    rec = hit_spheres(world.spheres, path.ray, path.left, textbook=world.textbook, inside=inside)
+    inside = None if world.naive else path.inside
+    rec = world.nearest(world.shapes, path.ray, Interval(), path.leaving, inside, world.naive)
     sky = path.throughput * sky_color(world.sky, path.ray.direction)
     out = scatter(key, world.materials, path.ray.direction, rec, world.kinds)
     depth = path.depth - 1
     done = ~rec.hit | ~out.scattered | (depth <= 0)
-    radiance = jnp.where(rec.hit, jnp.zeros_like(sky), sky)
+    light = emitted(world.materials, rec, world.kinds)  # None: no emissive kind, no code
+    surface = jnp.zeros_like(sky) if light is None else path.throughput * light
+    radiance = jnp.where(rec.hit, surface, sky)
     # A ray stays on the side of the surface it came from unless it refracted through it.
     inside_next = ~rec.front_face ^ out.refracted
     next_path = Path(

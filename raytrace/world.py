@@ -15,29 +15,45 @@ recompiles, and an absent material costs nothing.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import kinds as material_kinds
 from .camera import Camera, initialize
-from .material import DIELECTRIC, LAMBERTIAN, METAL, Materials
-from .scene import CameraSettings, ConstantSky, Dielectric, Lambertian, Metal, Scene
+from .frames import to_frame
+from .hittable import SHAPES, nearest_hit
+from .kinds import Materials
+from .scene import CameraSettings, ConstantSky, Scene, group_by_kind
 from .sky import Sky
-from .sphere import Spheres
 
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class World:
-    """Everything a ray can meet. Static: ``kinds``, which of lambertian, metal and dielectric
-    occur; ``textbook``, whether to use the book's float-naive sphere test (see ``sphere``)."""
+    """Everything a ray can meet: ``shapes``, one struct of arrays per shape kind present (in
+    the order of ``hittable.SHAPES``; primitive numbers run over them in that order),
+    ``materials`` by primitive number, and the ``sky``.
 
-    spheres: Spheres
+    Static: ``kinds``, the names of the material kinds present (in table order); ``naive``,
+    whether shapes use the book's float-naive tests (see ``sphere``); ``nearest``, the
+    nearest-hit query ``trace.bounce`` asks (``hittable.nearest_hit``, or an accelerated one
+    with the same contract).
+    """
+
+    shapes: tuple
     materials: Materials
     sky: Sky
-    kinds: tuple[bool, bool, bool] = dataclasses.field(metadata={"static": True})
-    textbook: bool = dataclasses.field(default=False, metadata={"static": True})
+    kinds: tuple[str, ...] = dataclasses.field(metadata={"static": True})
+    naive: bool = dataclasses.field(default=False, metadata={"static": True})
+    nearest: Callable = dataclasses.field(default=nearest_hit, metadata={"static": True})
+
+    @property
+    def dtype(self):
+        """The float type the kernel traces."""
+        return self.sky.top.dtype
 
 
 def camera_from_settings(settings: CameraSettings) -> Camera:
@@ -57,36 +73,26 @@ def camera_from_settings(settings: CameraSettings) -> Camera:
         return jax.tree.map(lambda x: np.asarray(x, np.float64), camera)
 
 
-def distinct_spheres(scene: Scene) -> list:
-    """The scene's spheres without exact copies of an earlier one. A copy can never be the
-    nearest hit (ties go to the first), but a ray leaving one twin would test the other in full,
-    from a start point rounded off its surface: in float32, a grazing bounce then "hits" it."""
-    seen, out = set(), []
-    for s in scene.spheres:
-        if (s.center, s.radius) not in seen:
-            seen.add((s.center, s.radius))
-            out.append(s)
-    return out
+def distinct_objects(scene: Scene) -> dict[str, list]:
+    """The scene's primitives by shape kind, without exact copies of an earlier one (the same
+    kind and geometry). A copy can never be the nearest hit (ties go to the first), but a ray
+    leaving one twin would test the other in full, from a start point rounded off its surface:
+    in float32, a grazing bounce then "hits" it."""
+    groups = {}
+    for key, objects in group_by_kind(scene.objects).items():
+        seen, out = set(), []
+        for o in objects:
+            geometry = tuple(
+                getattr(o, f.name) for f in dataclasses.fields(o) if f.name != "material"
+            )
+            if geometry not in seen:
+                seen.add(geometry)
+                out.append(o)
+        groups[key] = out
+    return groups
 
 
-def _host_arrays(scene: Scene):
-    spheres = distinct_spheres(scene)
-    centers = np.array([s.center for s in spheres], np.float64).reshape(-1, 3)
-    radii = np.array([s.radius for s in spheres], np.float64)
-    kind = np.zeros(len(spheres), np.int32)
-    albedo = np.zeros((len(spheres), 3), np.float64)
-    fuzz = np.zeros(len(spheres), np.float64)
-    ri = np.ones(len(spheres), np.float64)
-    for n, s in enumerate(spheres):
-        m = s.material
-        if isinstance(m, Lambertian):
-            kind[n], albedo[n] = LAMBERTIAN, m.albedo
-        elif isinstance(m, Metal):
-            kind[n], albedo[n], fuzz[n] = METAL, m.albedo, min(m.fuzz, 1.0)
-        elif isinstance(m, Dielectric):
-            kind[n], ri[n] = DIELECTRIC, m.refraction_index
-        else:
-            raise TypeError(f"spheres[{n}].material: unknown material {m!r}")
+def _sky_colors(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(scene.sky, ConstantSky):
         bottom = top = np.asarray(scene.sky.color, np.float64)
     else:
@@ -94,7 +100,7 @@ def _host_arrays(scene: Scene):
             np.asarray(scene.sky.bottom, np.float64),
             np.asarray(scene.sky.top, np.float64),
         )
-    return centers, radii, kind, albedo, fuzz, ri, bottom, top
+    return bottom, top
 
 
 def prepare(
@@ -109,7 +115,9 @@ def prepare(
 
     ``camera`` defaults to the scene's own settings (computed in float64). It may be a stack of
     cameras (leading axis ``B``, for ``render_batch``): they then share the first camera's frame
-    and one world. The camera's leaves must be concrete (this runs on the host).
+    and one world. The camera's leaves must be concrete (this runs on the host). Every point and
+    vector field of the camera and of the shapes is moved by what its field declares
+    (``frames``), so a new field is moved too, or refused by name.
 
     ``naive=True`` turns raytrace's float32 defences off, to show what they are for: the camera
     is computed in ``dtype`` and the scene stays in world coordinates, and the kernel uses the
@@ -140,36 +148,30 @@ def prepare(
     if naive:  # world coordinates: no move, no turn
         rotation, origin = np.eye(3), np.zeros(3)
 
-    def vector(x):
-        return x @ rotation.T
-
     def cast(x):
         return jnp.asarray(x, dtype)
 
-    centers, radii, kind, albedo, fuzz, ri, bottom, top = _host_arrays(scene)
-    kernel_camera = dataclasses.replace(
-        camera,
-        defocus=camera.defocus or not specialise,
-        center=cast(vector(cam.center - origin)),
-        pixel00_loc=cast(vector(cam.pixel00_loc - origin)),
-        pixel_delta_u=cast(vector(cam.pixel_delta_u)),
-        pixel_delta_v=cast(vector(cam.pixel_delta_v)),
-        u=cast(vector(cam.u)),
-        v=cast(vector(cam.v)),
-        w=cast(vector(cam.w)),
-        defocus_disk_u=cast(vector(cam.defocus_disk_u)),
-        defocus_disk_v=cast(vector(cam.defocus_disk_v)),
+    groups = {key: objects for key, objects in distinct_objects(scene).items() if objects}
+    shapes = tuple(
+        to_frame(SHAPES[key].to_arrays(objects), rotation, origin, cast)
+        for key, objects in groups.items()
     )
+    codes, params = material_kinds.pack(
+        [o.material for objects in groups.values() for o in objects]
+    )
+    kernel_camera = dataclasses.replace(
+        to_frame(cam, rotation, origin, cast), defocus=camera.defocus or not specialise
+    )
+    bottom, top = _sky_colors(scene)
     world = World(
-        spheres=Spheres(cast(vector(centers - origin)), cast(radii)),
-        materials=Materials(jnp.asarray(kind), cast(albedo), cast(fuzz), cast(ri)),
+        shapes=shapes,
+        materials=Materials(jnp.asarray(codes), {k: cast(v) for k, v in params.items()}),
+        # The sky needs to know where the world's "up" (+y) went: the rotation's second column.
         sky=Sky(cast(bottom), cast(top), cast(rotation[:, 1])),
-        kinds=tuple(
-            bool(np.any(kind == k)) or not specialise for k in (LAMBERTIAN, METAL, DIELECTRIC)
-        ),
-        textbook=naive,
+        kinds=material_kinds.present(codes, every=not specialise),
+        naive=naive,
     )
     return kernel_camera, world
 
 
-__all__ = ["World", "camera_from_settings", "distinct_spheres", "prepare"]
+__all__ = ["World", "camera_from_settings", "distinct_objects", "prepare"]

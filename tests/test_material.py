@@ -8,20 +8,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from raytrace.hittable import HitRecord
+from raytrace.kinds import Materials, code, scatter
 from raytrace.material import (
-    DIELECTRIC,
-    LAMBERTIAN,
-    METAL,
-    Materials,
     reflect,
     reflectance,
     refract,
-    scatter,
     scatter_dielectric,
     scatter_lambertian,
     scatter_metal,
 )
-from raytrace.sphere import HitRecord
 
 N = 100_000
 P_VALUE = 1e-4
@@ -217,17 +213,18 @@ def _scatter_many(key, materials, ray_direction, rec, kinds, n=N):
     return jax.tree.map(np.asarray, out)
 
 
+LAMBERTIAN, METAL, DIELECTRIC = (code(k) for k in ("lambertian", "metal", "dielectric"))
+
+
 def lambertian_only(albedo=(0.5, 0.5, 0.5)):
     # absent kinds need no parameters at all
-    return Materials(
-        kind=jnp.int32([LAMBERTIAN]), albedo=jnp.float32([albedo]), fuzz=None, refraction_index=None
-    )
+    return Materials(kind=jnp.int32([LAMBERTIAN]), params={"albedo": jnp.float32([albedo])})
 
 
 def test_lambertian_scatter_is_cosine_distributed(key):
     n = np_unit([0.2, 0.9, -0.4])
     ray_direction = -n + 0.3 * np_unit(np.cross(n, [1, 0, 0]))
-    out = _scatter_many(key, lambertian_only(), ray_direction, rec_for(n), (True, False, False))
+    out = _scatter_many(key, lambertian_only(), ray_direction, rec_for(n), ("lambertian",))
     d = np_unit(out.direction.astype(np.float64))
     cos = d @ n
     assert cos.min() >= -1e-6  # never below the surface
@@ -364,12 +361,9 @@ def test_dielectric_reflects_with_schlick_probability(cos_in, front_face, key):
     n, t = random_frame(np.random.default_rng(11))
     d = incoming(n, t, math.sqrt(1 - cos_in**2)) * 2.0
     materials = Materials(
-        kind=jnp.int32([DIELECTRIC]),
-        albedo=jnp.zeros((1, 3)),
-        fuzz=None,
-        refraction_index=jnp.float32([index]),
+        kind=jnp.int32([DIELECTRIC]), params={"refraction_index": jnp.float32([index])}
     )
-    out = _scatter_many(key, materials, d, rec_for(n, front_face), (False, False, True))
+    out = _scatter_many(key, materials, d, rec_for(n, front_face), ("dielectric",))
     reflected = out.direction.astype(np.float64) @ n > 0
     expected = np_schlick(cos_in, ri)
     assert math.sqrt(1 - cos_in**2) * ri < 1  # not total internal reflection
@@ -402,7 +396,7 @@ def test_scatter_lambertian_only_matches_scatter_lambertian():
             lambertian_only(albedo),
             ray_direction,
             rec,
-            kinds=(True, False, False),
+            kinds=("lambertian",),
         )
         sample = np.asarray(out.direction, np.float64) - n
         assert abs(np.linalg.norm(sample) - 1) < 1e-5  # normal + a unit vector
@@ -413,9 +407,11 @@ def test_scatter_lambertian_only_matches_scatter_lambertian():
         # all kinds present gives the same for a lambertian sphere and the same key
         full = Materials(
             kind=jnp.int32([LAMBERTIAN]),
-            albedo=jnp.float32([albedo]),
-            fuzz=jnp.float32([0.3]),
-            refraction_index=jnp.float32([1.5]),
+            params={
+                "albedo": jnp.float32([albedo]),
+                "fuzz": jnp.float32([0.3]),
+                "refraction_index": jnp.float32([1.5]),
+            },
         )
         all_kinds = scatter_jit(jax.random.key(seed), full, ray_direction, rec)
         np.testing.assert_array_equal(np.asarray(all_kinds.direction), np.asarray(out.direction))
@@ -431,16 +427,20 @@ def test_scatter_with_no_kinds_is_an_error(key):
             lambertian_only(),
             jnp.float32([0, -1, 0]),
             rec_for([0, 1, 0]),
-            kinds=(False, False, False),
+            kinds=(),
         )
 
 
 def test_scatter_dispatches_on_the_hit_sphere_kind():
     materials = Materials(
         kind=jnp.int32([LAMBERTIAN, METAL, DIELECTRIC, METAL]),
-        albedo=jnp.float32([[0.1, 0.2, 0.3], [0.4, 0.5, 0.6], [0.0, 0.0, 0.0], [0.7, 0.8, 0.9]]),
-        fuzz=jnp.float32([0.0, 0.0, 0.0, 0.0]),
-        refraction_index=jnp.float32([1.0, 1.0, 1.5, 1.0]),
+        params={
+            "albedo": jnp.float32(
+                [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6], [0.0, 0.0, 0.0], [0.7, 0.8, 0.9]]
+            ),
+            "fuzz": jnp.float32([0.0, 0.0, 0.0, 0.0]),
+            "refraction_index": jnp.float32([1.0, 1.0, 1.5, 1.0]),
+        },
     )
     n = np.float32([0, 1, 0])
     d = np.float32([1, -1, 0])

@@ -5,6 +5,8 @@ import json
 import math
 import os
 
+import jax
+import numpy as np
 import pytest
 
 import raytrace as rt
@@ -86,8 +88,11 @@ def test_metal_fuzz_above_one_is_kept_in_the_file_and_clamped_when_rendered():
     d["spheres"][4]["material"]["fuzz"] = 3.0
     scene = scene_from_dict(d)
     assert scene.spheres[4].material.fuzz == 3.0
-    _, world = rt.prepare(scene)
-    assert float(world.materials.fuzz[4]) == 1.0
+    d["spheres"][4]["material"]["fuzz"] = 1.0
+    clamped = scene_from_dict(d)
+    small = {"image_width": 8, "samples_per_pixel": 2, "max_depth": 4}
+    images = [rt.render(None, s.with_camera(**small), jax.random.key(1)) for s in (scene, clamped)]
+    np.testing.assert_array_equal(*images)
 
 
 def _set(path, value):

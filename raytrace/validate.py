@@ -1,0 +1,182 @@
+"""One check per rule, each raising an error that names the bad key and value.
+
+Scene files, ``Scene.with_camera``, ``camera.initialize``, the renderer and the command line all
+check the same few rules; each rule is written here once. Scene-file checks raise
+:class:`SceneError` (a ``ValueError``) with the key's path first (``spheres[3].radius: ...``).
+
+``CHECKS`` maps the ``check`` names that host dataclass fields declare in their metadata
+(``dataclasses.field(metadata={"check": "color"})``) to these functions, so a material or shape
+kind's scene-file fields are parsed without code of their own.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+
+
+class SceneError(ValueError):
+    """A scene (file, dict or override) that cannot be rendered; the message names the key."""
+
+
+def number(value: Any, name: str) -> float:
+    """A finite JSON number (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneError(f"{name}: expected a number, got {json.dumps(value, default=str)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise SceneError(f"{name}: expected a finite number, got {value!r}")
+    return x
+
+
+def positive(value: Any, name: str) -> float:
+    x = number(value, name)
+    if x <= 0:
+        raise SceneError(f"{name}: must be > 0, got {x}")
+    return x
+
+
+def nonnegative(value: Any, name: str) -> float:
+    x = number(value, name)
+    if x < 0:
+        raise SceneError(f"{name}: must be >= 0, got {x}")
+    return x
+
+
+def is_whole(value: Any) -> bool:
+    """An ``int`` (or NumPy integer), not a bool: what a count or a size must be."""
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer))
+
+
+def whole_at_least(name: str, value: Any, minimum: int = 1) -> int:
+    """The rule "a whole number >= minimum" for library arguments: ``ValueError`` naming
+    ``name`` otherwise."""
+    if not is_whole(value) or value < minimum:
+        raise ValueError(f"{name} must be a whole number >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def integer(value: Any, name: str, minimum: int = 1) -> int:
+    """A whole JSON number >= ``minimum`` (``3.0`` counts as 3)."""
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if not is_whole(value):
+        raise SceneError(f"{name}: expected a whole number, got {json.dumps(value, default=str)}")
+    if value < minimum:
+        raise SceneError(f"{name}: must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def vec3(value: Any, name: str) -> Vec3:
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise SceneError(f"{name}: expected 3 numbers, got {json.dumps(value, default=str)}")
+    return tuple(number(x, f"{name}[{i}]") for i, x in enumerate(value))
+
+
+def color(value: Any, name: str) -> Vec3:
+    """An RGB reflectance: three numbers in [0, 1]."""
+    rgb = vec3(value, name)
+    for i, x in enumerate(rgb):
+        if not 0.0 <= x <= 1.0:
+            raise SceneError(f"{name}[{i}]: must be in [0, 1], got {x}")
+    return rgb
+
+
+def radiance(value: Any, name: str) -> Vec3:
+    """An RGB radiance (a sky, a light): three numbers >= 0."""
+    rgb = vec3(value, name)
+    for i, x in enumerate(rgb):
+        if x < 0:
+            raise SceneError(f"{name}[{i}]: must be >= 0, got {x}")
+    return rgb
+
+
+def json_object(value: Any, name: str) -> dict:
+    if not isinstance(value, dict):
+        raise SceneError(f"{name}: expected an object, got {json.dumps(value, default=str)}")
+    return value
+
+
+CHECKS = {
+    "number": number,
+    "positive": positive,
+    "nonnegative": nonnegative,
+    "vec3": vec3,
+    "color": color,
+    "radiance": radiance,
+}
+"""Field checks by the name a host dataclass field gives in ``metadata["check"]``."""
+
+VECTOR_CHECKS = frozenset({"vec3", "color", "radiance"})
+"""The checks whose value is three numbers (a ``[3]`` kernel array per primitive)."""
+
+
+# --- the camera -------------------------------------------------------------------------------
+
+
+def image_height_for(image_width: int, aspect_ratio: float) -> int:
+    """The book's rule: ``max(1, int(image_width / aspect_ratio))``."""
+    return max(1, int(image_width / aspect_ratio))
+
+
+def camera_problem(vfov, lookfrom, lookat, vup, defocus_angle, focus_dist) -> tuple[str, str]:
+    """``(key, what is wrong)`` for the first broken camera rule, or ``("", "")``.
+
+    Takes float64 NumPy values (a stack of cameras allowed: leading axes); ``None`` for a value
+    not known on the host (traced), which is then not checked. The rules: ``0 < vfov < 180``;
+    ``0 <= defocus_angle < 180``; ``focus_dist > 0``; the vectors finite 3-vectors;
+    ``lookfrom != lookat``; ``vup`` not zero and not parallel to the view.
+    """
+    vectors = {"lookfrom": lookfrom, "lookat": lookat, "vup": vup}
+    for key, x in vectors.items():
+        if x is None:
+            continue
+        if x.shape[-1:] != (3,):
+            return key, "must be 3 numbers"
+        if not np.all(np.isfinite(x)):
+            return key, "must be finite"
+    if vfov is not None and not (np.all(np.isfinite(vfov)) and np.all((vfov > 0) & (vfov < 180))):
+        return "vfov", "must be between 0 and 180 degrees (exclusive)"
+    a = defocus_angle
+    if a is not None and not (np.all(np.isfinite(a)) and np.all((a >= 0) & (a < 180))):
+        return "defocus_angle", "must be >= 0 and < 180 degrees"
+    f = focus_dist
+    if f is not None and not (np.all(np.isfinite(f)) and np.all(f > 0)):
+        return "focus_dist", "must be a finite number > 0"
+    if any(x is None for x in vectors.values()):
+        return "", ""
+    view = lookat - lookfrom
+    dist = np.linalg.norm(view, axis=-1)
+    if np.any(dist == 0):
+        return "lookat", "equals lookfrom: the view direction is undefined"
+    up_len = np.linalg.norm(vup, axis=-1)
+    if np.any(up_len == 0):
+        return "vup", "must not be the zero vector"
+    sin_angle = np.linalg.norm(np.cross(vup, view), axis=-1) / (up_len * dist)
+    if np.any(sin_angle < 1e-12):
+        return "vup", "is parallel to the view direction lookat - lookfrom: 'up' is undefined"
+    return "", ""
+
+
+__all__ = [
+    "CHECKS",
+    "VECTOR_CHECKS",
+    "SceneError",
+    "camera_problem",
+    "color",
+    "image_height_for",
+    "integer",
+    "is_whole",
+    "json_object",
+    "nonnegative",
+    "number",
+    "positive",
+    "radiance",
+    "vec3",
+    "whole_at_least",
+]
