@@ -21,14 +21,19 @@ from raytrace.grading.pictures import show_camera_basis
 # %% [markdown]
 # ## Your function
 #
-# `lookfrom`, `lookat` and `vup` are JAX arrays of shape `(3,)`. Return `(u, v, w)`:
+# `lookfrom`, `lookat` and `vup` are JAX arrays of shape `(3,)`. Return `(u, v, w)` such that:
 #
-# 1. `w` is the unit vector from `lookat` to `lookfrom`.
-# 2. `u` is the unit vector along `cross(vup, w)`. `vup` need not be perpendicular to `w`: the
-#    cross product keeps only the part of it that is, but then it is shorter than 1.
-# 3. `v = cross(w, u)`; it is already a unit vector (why?).
+# * `w` points **backward**: from `lookat` toward `lookfrom`;
+# * `u` points to the **right** of the picture and `v` **up** it, where "up" is the side `vup`
+#   points to, as far as a direction perpendicular to `w` can follow it (`vup` is only a rough
+#   hint: it need not be perpendicular to the view, nor of length 1);
+# * the three are **orthonormal**: each of length 1, each perpendicular to the other two;
+# * the frame is **right-handed**: `cross(u, v) = w`, like `x`, `y`, `z` in the world.
 #
-# `jnp.cross` and `jnp.linalg.norm` are all you need. The order of a cross product matters.
+# Work out which vectors to take, in which order, from these properties: the cross product of two
+# vectors is perpendicular to both, its length is the product of their lengths times the sine of
+# the angle between them, and swapping the two flips its sign. Check each vector against the list
+# before moving on. `jnp.cross` and `jnp.linalg.norm` are all you need.
 
 
 # %%
@@ -45,6 +50,10 @@ def camera_basis(lookfrom, lookat, vup):
 
 # %%
 check("camera_basis", camera_basis)
+
+# %% [answer] why-v-is-unit
+# The cross product of two perpendicular unit vectors needs no normalising: it already has length 1.
+# Why? Which of your three vectors could you make that way, and did you? Write your answer here.
 
 # %% [markdown]
 # ## Your picture

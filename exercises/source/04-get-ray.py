@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 import raytrace as rt
 from raytrace.grading import check, score
-from raytrace.grading.pictures import show_camera_rays
+from raytrace.grading.pictures import show_camera_rays, show_get_ray, show_sample_square
 
 # %% [markdown]
 # ## The jitter
@@ -36,6 +36,13 @@ def sample_square(key):
 
 # %%
 check("sample_square", sample_square)
+
+# %% [markdown]
+# Your offsets (left) and the reference's (right), drawn in pixels around the pixel's centre. They
+# should fill the grey square, and only it.
+
+# %%
+show_sample_square(sample_square)
 
 # %% [markdown]
 # ## One ray
@@ -61,6 +68,14 @@ def get_ray(camera, key, i, j):
 
 # %%
 check("get_ray", get_ray)
+
+# %% [markdown]
+# Where your rays cross the viewport, for every pixel of a 5 x 3 image: each pixel's rays in its
+# own colour, its square tinted with that colour, its centre marked `+`. Every colour should fill
+# its own square evenly, and no other.
+
+# %%
+show_get_ray(get_ray)
 
 # %% [markdown]
 # ## Every ray of an image
@@ -90,7 +105,9 @@ check("camera_rays", camera_rays)
 # ## Your picture
 #
 # Your rays traced through the lesson's scene (left) and the library's `get_ray` (right), 8
-# samples per pixel. With one key for every sample the edges stay jagged.
+# samples per pixel. With one key for every sample the edges stay jagged. Some mistakes do not
+# show in a picture this small (a jitter shifted by half a pixel, one set of keys for every
+# pixel), so the second row draws where the rays of a 5 x 3 image cross the viewport, as above.
 
 # %%
 show_camera_rays(camera_rays)

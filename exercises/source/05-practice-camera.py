@@ -9,7 +9,8 @@
 #
 # (`vup` defaults to `(0, 1, 0)` and `vfov` to 90, as in the book). The image is 400 x 225. The
 # checks project the scene's points through your camera and measure the goal, so any camera that
-# reaches it passes. Look at each picture, adjust, run the check again.
+# reaches it passes. Each picture is 400 x 225 too, with what the check measures drawn over it
+# and written under it. Look at each picture, adjust, run the check again.
 
 # %%
 import math
@@ -56,9 +57,18 @@ show_practice(frame_all_three_balls)
 # %% [markdown]
 # ## 3. Zoom on the metal ball
 #
-# Make the metal ball fill 80% of the image height (within 3%), entirely in the picture. Zoom
-# with `vfov` or walk closer. (You can compute it: a ball of radius `r` at distance `d`, centred
-# in view, spans an angle of `2 * asin(r / d)`.)
+# Make the metal ball fill 80% of the image height, entirely in the picture: its top and bottom
+# edges on screen must be between 77% and 83% of the image's height apart (80% plus or minus 3
+# points of the height, not 3% of 80%). Zoom with `vfov` or walk closer.
+#
+# You can compute it. Put the ball's centre in the middle of the view (`lookat` at its centre).
+# Seen from a distance `d`, a ball of radius `r` has its edge at an angle `asin(r / d)` from its
+# centre. But the picture is flat: a point at an angle `a` from the middle of the view lands
+# `tan(a) / tan(vfov / 2)` of the way from the image's centre to its top edge (draw the triangle
+# of lesson 05, section 3). Heights on screen go as the **tangent** of the angle, not as the angle.
+# So "the angle the ball spans, divided by 0.8" is close when the ball is far away and small, and
+# wrong close up, where the tangent bends away from the angle. Work out the `vfov` that puts the
+# edge at 80% of the half-height.
 
 
 # %%
@@ -92,6 +102,11 @@ def upside_down():
 # %%
 check("upside_down", upside_down)
 show_practice(upside_down)
+
+# %% [answer] why-glass-ball-changes-sides
+# Turned upside down, the picture also swaps left and right: from `(-2, 2, 1)` the glass ball
+# moves from the left of the blue ball to its right, although you only asked for "up" to point
+# down. Explain why, from what the new `vup` does to the camera's frame. Write your answer here.
 
 # %%
 score("05-practice-camera", globals())

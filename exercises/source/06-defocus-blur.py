@@ -71,6 +71,10 @@ check("defocus_ray", defocus_ray)
 # ## Your picture
 #
 # `defocus_angle = 10`, `focus_dist = 3.4`: the blue ball, 3.4 away, stays sharp; the rest blurs.
+# Below the renders, for a 5 x 3 image: where your rays start on the lens (face on, in units of
+# the disk's radius, each dot coloured by its pixel jitter along `u`: the colours should be
+# mixed, with no bands, because the two draws are independent), and where they cross the focus
+# plane (each pixel's rays should fill its own square).
 
 # %%
 show_defocus(defocus_disk, defocus_ray)

@@ -196,13 +196,13 @@ def beside(make_student, make_reference, title: str = "", *, rows=(), row_height
     import matplotlib.pyplot as plt
 
     pairs = [(make_student, make_reference), *rows]
-    fig, axes = plt.subplots(len(pairs), 2, figsize=(9, row_height * len(pairs)), squeeze=False)
+    fig, axes = plt.subplots(len(pairs), 2, figsize=(9, row_height * len(pairs)), squeeze=False,
+                             layout="constrained")  # fmt: skip
     for (student, reference), (left, right) in zip(pairs, axes):
         _show_panel(left, student, "yours")
         _show_panel(right, reference, "reference")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
     plt.show()
     plt.close(fig)
 
@@ -255,20 +255,24 @@ def samples_panel(camera, origin, direction) -> Panel:
     offset = xy - np.stack([columns, rows], -1)[:, :, None, :] - 0.5
     flat = xy.reshape(-1, 2)
     owner = np.broadcast_to((rows * direction.shape[1] + columns)[..., None], xy.shape[:3]).ravel()
-    keys_shared = _shared_offsets(offset)
+    samples = direction.shape[2]
+    keys_shared = _shared_offsets(offset) if samples > 1 else ""
 
     def draw(ax):
-        import matplotlib.pyplot as plt
-
         width, height = camera.image_width, camera.image_height
+        palette = _palette(width * height)
+        for j in range(height):  # each pixel's square tinted with its samples' colour
+            for i in range(width):
+                ax.fill([i, i + 1, i + 1, i], [j, j, j + 1, j + 1], lw=0,
+                        color=palette[j * width + i], alpha=0.12)  # fmt: skip
         for i in range(width + 1):
             ax.plot([i, i], [0, height], color="0.6", lw=0.8)
         for j in range(height + 1):
             ax.plot([0, width], [j, j], color="0.6", lw=0.8)
-        colours = plt.get_cmap("tab10")(owner % 10)
-        ax.scatter(flat[:, 0], flat[:, 1], s=3, c=colours, linewidths=0)
         cx, cy = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
         ax.plot(cx.ravel(), cy.ravel(), "k+", ms=4, mew=0.8)
+        ax.scatter(flat[:, 0], flat[:, 1], s=3 if samples > 1 else 30, c=palette[owner],
+                   linewidths=0)  # fmt: skip
         ax.set_xlim(-0.6, width + 0.6)
         ax.set_ylim(height + 0.6, -0.6)  # row 0 at the top, as in the picture
         ax.set_aspect("equal")
@@ -280,12 +284,23 @@ def samples_panel(camera, origin, direction) -> Panel:
     return Panel(draw=draw, note=note)
 
 
+def _palette(count: int) -> np.ndarray:
+    """``count`` strong colours, neighbours far apart in hue (steps of the golden ratio)."""
+    from matplotlib.colors import hsv_to_rgb
+
+    hue = (np.arange(count) * 0.618034) % 1.0
+    return hsv_to_rgb(np.stack([hue, np.full(count, 0.9), np.full(count, 0.8)], -1))
+
+
 def _shared_offsets(offset) -> str:
     """A note when two pixels got exactly the same offsets (the same keys)."""
-    per_pixel = np.round(offset.reshape(-1, *offset.shape[2:]), 6)
+    per_pixel = np.round(offset.reshape(-1, *offset.shape[2:]), 3)  # float32 noise is ~1e-5
     unique = {per_pixel[n].tobytes() for n in range(per_pixel.shape[0])}
     if len(unique) < per_pixel.shape[0]:
-        return f"only {len(unique)} different patterns for {per_pixel.shape[0]} pixels"
+        return (
+            f"only {len(unique)} different patterns of offsets for {per_pixel.shape[0]} pixels: "
+            "keys shared between pixels"
+        )
     return ""
 
 
@@ -383,11 +398,16 @@ def show_viewport(viewport_vectors, pixel_grid):
         lambda: render_camera(camera_from_parts(WIDE, vectors=viewport_vectors, grid=pixel_grid)),
         lambda: render_camera(reference_camera()),
         "your viewport_vectors and pixel_grid;\nbelow, your pixel centres over the true pixels",
-        rows=[(
-            lambda: grid(camera_from_parts(WIDE, GRID_WIDTH, GRID_HEIGHT,
-                                           vectors=viewport_vectors, grid=pixel_grid)),
-            lambda: grid(grid_camera()),
-        )],  # fmt: skip
+        rows=[
+            (
+                lambda: grid(
+                    camera_from_parts(
+                        WIDE, GRID_WIDTH, GRID_HEIGHT, vectors=viewport_vectors, grid=pixel_grid
+                    )
+                ),
+                lambda: grid(grid_camera()),
+            )
+        ],
     )
 
 
@@ -452,10 +472,12 @@ def show_camera_rays(camera_rays):
         lambda: render_rays(library_rays(camera)),
         f"your camera_rays, {SAMPLES} samples per pixel;\nbelow, where the rays of a "
         f"{GRID_WIDTH} x {GRID_HEIGHT} image cross the viewport",
-        rows=[(
-            lambda: grid(camera_rays),
-            lambda: grid(lambda cam, key, spp: library_rays(cam, 2, spp)),
-        )],  # fmt: skip
+        rows=[
+            (
+                lambda: grid(camera_rays),
+                lambda: grid(lambda cam, key, spp: library_rays(cam, 2, spp)),
+            )
+        ],
     )
 
 
@@ -496,14 +518,17 @@ def practice_overlay(task: str, camera) -> tuple[object, str]:
             if depth[0] > 0:
                 ax.plot(x, y, "x", color="red", ms=8, mew=2)
 
-        return draw, f"the glass ball's centre (x) is {off:.1f} pixels\nfrom the image centre (goal: 1)"
+        return (
+            draw,
+            f"the glass ball's centre (x) is {off:.1f} pixels\nfrom the image centre (goal: 1)",
+        )
     if task == "frame_all_three_balls":
         boxes = {name: ball_outline(camera, name) for name in BALLS}
         out = [n for n, b in boxes.items() if b is None or b[0].min() < 0 or b[1].min() < 0
                or b[0].max() > width or b[1].max() > height]  # fmt: skip
 
         def draw(ax):
-            for name, box in boxes.items():
+            for box in boxes.values():
                 if box is not None:
                     x0, x1, y0, y1 = box[0].min(), box[0].max(), box[1].min(), box[1].max()
                     ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], lw=1, color="white")
@@ -539,7 +564,7 @@ def practice_overlay(task: str, camera) -> tuple[object, str]:
         def draw(ax):
             if np.all(depth > 0):
                 ax.annotate("", xy=(x[1], y[1]), xytext=(x[0], y[0]),
-                            arrowprops=dict(arrowstyle="-|>", color="red", lw=2))  # fmt: skip
+                            arrowprops={"arrowstyle": "-|>", "color": "red", "lw": 2})  # fmt: skip
 
         return draw, "red arrow: the world's up,\nfrom the blue ball's centre to its top"
     return None, ""
