@@ -126,7 +126,7 @@ def test_same_named_submissions_get_distinct_ids_and_feedback_files(tmp_path):
     ids = [submissions.student_of(e, None) for e in entries]
     assert sorted(ids) == ["a/hw", "a__hw", "b/hw", "c/hw-2"]
     names = submissions.file_names(ids)
-    assert len(set(n.lower() for n in names)) == 4
+    assert len({n.lower() for n in names}) == 4
     roster = tmp_path / "roster.csv"
     roster.write_text("pattern,student_id\na,jane\nb/*,joe\n")
     rows = submissions.read_roster(roster)
@@ -152,7 +152,7 @@ def test_handing_the_step_to_the_library_scores_zero_and_says_why():
         assert "library's own" in result.note
     result = run_question(registry.question("get_ray"), lambda c, k, i, j: rt.get_ray(c, k, i, j))
     assert result.points == 0 and "raytrace.camera.get_ray" in result.note
-    u, v, w = rt.camera_basis((0, 0, 0), (0, 0, -1), (0, 1, 0))  # the tripwires are gone again
+    u, _, _ = rt.camera_basis((0, 0, 0), (0, 0, -1), (0, 1, 0))  # the tripwires are gone again
     assert float(u[0]) == 1.0
 
 
@@ -193,7 +193,7 @@ def test_plain_data_round_trips_what_answers_are_made_of():
              jax.random.key(3), np.int32(4))  # fmt: skip
     back = plain.to_plain(value)
     assert back[0].origin.dtype == np.float32 and list(back[0].direction) == [0.0, 1.0, 2.0]
-    origin, direction = back[0]  # a NamedTuple still unpacks
+    assert len(tuple(back[0])) == 2  # a NamedTuple still unpacks
     assert back[1] == {"k": [1, 2.5, True, None]}
     assert np.array_equal(jax.random.key_data(back[2]), jax.random.key_data(jax.random.key(3)))
     assert back[3] == 4 and back[3].dtype == np.int32
@@ -264,7 +264,7 @@ def test_results_are_written_as_each_submission_finishes_and_resume_keeps_them(t
     def progress(count, total, sub):
         seen.append(sorted(p.name for p in (out / "feedback").iterdir()))
 
-    subs, written = grader_batch(folder, out, opts, progress)
+    _, written = grader_batch(folder, out, opts, progress)
     assert len(seen[0]) == 1 and len(seen[1]) == 2  # each file on disk as it finished
     assert len((out / "results.jsonl").read_text().splitlines()) == 2
     assert json.loads(written["json"].read_text())["versions"]["raytrace"]

@@ -149,7 +149,7 @@ def after(nb) -> int:
 
 def hostile_class(good, blank, folder: Path, tmp_path: Path) -> dict:
     """Notebooks that break, hide, forge, escape and attack, on purpose (see the cases)."""
-    import raytrace.grading.core as core
+    from raytrace.grading import core
 
     define = next(i for i, c in enumerate(good.cells) if "def camera_basis" in c.source)
     solution_file = ROOT / "exercises" / "source" / "01-camera-basis.py"
@@ -215,7 +215,7 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
     and the checkout untouched, and every other score right."""
     import hashlib
 
-    import raytrace.grading.core as core
+    from raytrace.grading import core
 
     good = nbformat.read(solutions["01-camera-basis"], as_version=4)
     blank = nbformat.read(ROOT / "exercises" / "01-camera-basis.ipynb", as_version=4)
@@ -231,7 +231,7 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
     checkout = hashlib.sha256(Path(core.__file__).read_bytes()).hexdigest()
     site = Path(nbformat.__file__).parents[1]
 
-    subs, result, out = grade(tmp_path, folder, "--timeout", "8", "--memory", "2048", "--jobs", "2",
+    subs, _, out = grade(tmp_path, folder, "--timeout", "8", "--memory", "2048", "--jobs", "2",
                               "--exercise", "01")  # fmt: skip
 
     full = registry.exercise("01")[0].max_points

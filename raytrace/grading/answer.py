@@ -24,6 +24,7 @@ import contextlib
 import importlib
 import sys
 import types
+import typing
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -63,7 +64,7 @@ class StudentError(Exception):
 class Delegated(Exception):
     """Raised by a tripwire: the student's function called the library's own answer."""
 
-    calls: list[str] = []  # every tripwire hit, in this process, since it was last emptied
+    calls: typing.ClassVar[list[str]] = []  # every tripwire hit here since last emptied
 
     def __init__(self, name: str, filename: str = ""):
         module = _module_of(filename) or "raytrace"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Check, Failure, Mistake, Question
+from .core import Check, Failure, Mistake, Question, run_seed
 from .probe import attempt, close, expect_close, fmt, parts, same_direction, unit_vector, vec
 
 EXERCISE = "01-camera-basis"
@@ -82,12 +82,15 @@ def check_tilted_vup(fn):
 
 
 def check_random(fn):
-    for case in _random_cases():
+    for case in _random_cases(seed=run_seed()):
         _expect(fn, case, "uvw")
 
 
 def check_far(fn):
-    _expect(fn, FAR, "uvw", rtol=1e-3)
+    rng = np.random.default_rng([1, run_seed()])
+    shift = rng.uniform(-3000, 3000, 3)
+    far = tuple(tuple(float(x) for x in np.asarray(a) + shift) for a in FAR[:2]) + (FAR[2],)
+    _expect(fn, far, "uvw", rtol=1e-3)
 
 
 # --- the mistakes the hints name ---------------------------------------------------------------

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .core import Check, Failure, Mistake, Question
+from .core import Check, Failure, Mistake, Question, run_seed
 from .probe import attempt, close, number, parts
 
 EXERCISE = "02-field-of-view"
@@ -50,7 +50,7 @@ def check_height_at_least_one(fn):
 
 
 def check_height_random(fn):
-    rng = np.random.default_rng(11)
+    rng = np.random.default_rng([11, run_seed()])
     for _ in range(30):
         _height(fn, int(rng.integers(1, 2000)), float(rng.uniform(0.2, 5.0)))
 
@@ -107,7 +107,7 @@ def check_focus_dist(fn):
 
 
 def check_viewport_random(fn):
-    rng = np.random.default_rng(12)
+    rng = np.random.default_rng([12, run_seed()])
     for _ in range(20):
         _expect(
             fn, float(rng.uniform(1, 170)), float(rng.uniform(0.1, 20)),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Check, Failure, Mistake, Question
+from .core import Check, Failure, Mistake, Question, run_seed
 from .ex01_camera_basis import reference as basis
 from .probe import attempt, close, expect_close, fmt, parts, vec
 
@@ -52,7 +52,7 @@ def check_viewport_v(fn):
 
 
 def check_vectors_random(fn):
-    rng = np.random.default_rng(31)
+    rng = np.random.default_rng([31, run_seed()])
     for _ in range(10):
         u, v, _w = basis(rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
         width, height = (float(x) for x in rng.uniform(0.1, 10, 2))
@@ -121,7 +121,7 @@ def check_middle_pixel(fn):
 
 
 def check_grid_random(fn):
-    rng = np.random.default_rng(32)
+    rng = np.random.default_rng([32, run_seed()])
     for _ in range(10):
         center = rng.uniform(-10, 10, 3)
         u, v, w = basis(center, rng.normal(size=3), rng.normal(size=3))

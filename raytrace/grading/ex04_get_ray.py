@@ -8,7 +8,7 @@ import numpy as np
 
 from .. import camera as rtcamera
 from .answer import StudentError
-from .core import Check, Failure, Mistake, Question, memo
+from .core import Check, Failure, Mistake, Question, memo, run_seed
 from .probe import attempt, close, fmt, vec
 from .rayprobe import (
     CHI2_LIMIT_9DOF,
@@ -19,8 +19,8 @@ from .rayprobe import (
     mean_tolerance,
     offsets,
     over_keys,
-    ray_parts,
     probe_keys,
+    ray_parts,
     uniform_chi2,
 )
 
@@ -189,12 +189,15 @@ def check_ray_jit(fn):
 
 
 def check_ray_other_camera(fn):
+    rng = np.random.default_rng([70, run_seed()])
+    width, height = (int(n) for n in rng.integers(3, 16, 2))
+    i, j = int(rng.integers(width)), int(rng.integers(height))
     camera = probe_camera(
-        image_width=11, image_height=4, lookfrom=(5.0, -1.0, 2.0), lookat=(0.0, 0.5, 0.0),
-        vup=(0.2, 1.0, 0.1), vfov=100.0,
+        image_width=width, image_height=height, lookfrom=tuple(rng.uniform(-5, 5, 3)),
+        lookat=(0.0, 0.5, 0.0), vup=(0.2, 1.0, 0.1), vfov=float(rng.uniform(20, 120)),
     )  # fmt: skip
-    origin, direction = many_rays(fn, camera, probe_keys(300, 70), 10, 3)
-    dx, dy = offsets(camera, origin, direction, 10, 3)
+    origin, direction = many_rays(fn, camera, probe_keys(300, run_seed()), i, j)
+    dx, dy = offsets(camera, origin, direction, i, j)
     if not (inside_pixel(dx, dy) and close(origin, np.broadcast_to(camera.center, origin.shape))):
         raise Failure("wrong rays for another camera")
 
@@ -321,7 +324,7 @@ def check_image_keys(fn):
 
 
 def check_image_uniform(fn):
-    dx, dy = _image_rays(fn, probe_camera(image_width=20, image_height=10), 17, 10)
+    dx, dy = _image_rays(fn, probe_camera(image_width=20, image_height=10), run_seed(), 10)
     for d in (dx.ravel(), dy.ravel()):
         if uniform_chi2(d, -0.5, 0.5) > CHI2_LIMIT_9DOF:
             raise Failure("the jitter over the image is not uniform over the pixel")

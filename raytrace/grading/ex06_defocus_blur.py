@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Check, Failure, Mistake, Question, memo
+from .core import Check, Failure, Mistake, Question, memo, run_seed
 from .ex01_camera_basis import reference as basis
 from .ex04_get_ray import probe_camera
 from .probe import attempt, close, expect_close, fmt, parts, vec
@@ -19,8 +19,8 @@ from .rayprobe import (
     many_rays,
     mean_tolerance,
     offsets,
-    ray_parts,
     probe_keys,
+    ray_parts,
 )
 
 EXERCISE = "06-defocus-blur"
@@ -68,7 +68,7 @@ def check_disk_zero(fn):
 
 
 def check_disk_random(fn):
-    rng = np.random.default_rng(61)
+    rng = np.random.default_rng([61, run_seed()])
     for _ in range(10):
         u, v, _w = basis(rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
         fd, angle = float(rng.uniform(0.2, 20)), float(rng.uniform(0, 60))
@@ -178,12 +178,16 @@ def check_lens_keys(fn):
 
 
 def check_lens_other_camera(fn):
+    rng = np.random.default_rng([68, run_seed()])
+    width, height = (int(n) for n in rng.integers(4, 16, 2))
+    i, j = int(rng.integers(width)), int(rng.integers(height))
     camera = lens_camera(
-        image_width=12, image_height=7, lookfrom=(4.0, 1.0, -3.0), lookat=(0.0, 0.5, 0.0),
-        vfov=60.0, defocus_angle=25.0, focus_dist=5.0,
+        image_width=width, image_height=height, lookfrom=tuple(rng.uniform(-5, 5, 3)),
+        lookat=(0.0, 0.5, 0.0), vfov=float(rng.uniform(30, 90)),
+        defocus_angle=float(rng.uniform(5, 40)), focus_dist=float(rng.uniform(2, 8)),
     )  # fmt: skip
-    origin, direction, disk, _ = _lens_rays(fn, camera, 11, 6, 68, count=500)
-    dx, dy = offsets(camera, origin, direction, 11, 6)
+    origin, direction, disk, _ = _lens_rays(fn, camera, i, j, run_seed(), count=500)
+    dx, dy = offsets(camera, origin, direction, i, j)
     if not inside_pixel(dx, dy) or np.max(np.hypot(*disk.T)) > 1 + 1e-4:
         raise Failure("wrong rays for another camera")
 

@@ -98,7 +98,7 @@ class Session:
         argv = [*argv, inner_notebook, folder, "--timeout", str(options.timeout),
                 *sandbox.limit_arguments(options.limits)]  # fmt: skip
         self.log_path = scratch / "worker.log"
-        self.log = open(self.log_path, "wb")
+        self.log = open(self.log_path, "wb")  # noqa: SIM115 - open for the sandbox's life
         self.proc = subprocess.Popen(
             sandbox.command(argv, notebook, options.sandbox),
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, cwd=scratch,
@@ -260,7 +260,7 @@ def _remove(path: Path) -> None:
 def grade_one(entry: submissions.Entry, student: str, options: Options) -> Submission:
     """One submission, start to end; never raises for anything the submission does."""
     t0 = time.perf_counter()
-    base = dict(name=entry.name, student=student, path=str(entry.path))
+    base = {"name": entry.name, "student": student, "path": str(entry.path)}
     try:
         data = submissions.read(entry.path)
         nb = submissions.parse(data)

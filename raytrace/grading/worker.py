@@ -127,7 +127,7 @@ class Kernel:
         try:
             if self.client is not None and self.client.km is not None:
                 self.client.km.shutdown_kernel(now=True)
-        except Exception:  # noqa: BLE001 - a kernel that is gone already
+        except Exception:  # noqa: BLE001, S110 - a kernel that is gone already
             pass
 
     def _cell_errors(self, nb) -> list[dict]:
@@ -150,7 +150,7 @@ class Kernel:
         import nbformat
 
         cell = nbformat.v4.new_code_cell(source)
-        self.client.timeout = max(1, int(round(seconds)))
+        self.client.timeout = max(1, round(seconds))
         index = len(self.nb.cells)
         self.nb.cells.append(cell)
         try:
@@ -165,7 +165,7 @@ class Kernel:
         """The reply to one request (plain data; never raises for what the student did)."""
         from nbclient.exceptions import DeadKernelError
 
-        name = f"r{int(request['id'])}"
+        name = f"r{request['id']:d}"
         reply_path = self.folder / f"{name}.reply"
         (self.folder / f"{name}.json").write_text(json.dumps(request), encoding="utf-8")
         seconds = float(request.get("seconds", self.timeout))
