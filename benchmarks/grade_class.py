@@ -1,13 +1,16 @@
-"""Time ``raytrace grade`` on a class of 30 submissions, some broken on purpose.
+"""Time ``raytrace grade`` on a class of 30 submissions, some broken on purpose, plus hostile ones.
 
 The class: the six solved notebooks, the six blank student notebooks, one mistake from each
-exercise (as a student would make it), and twelve notebooks of exercise 1 that raise, hang,
-print megabytes, delete files, exhaust memory, kill their kernel or miss their function.
+exercise (as a student would make it), twelve notebooks of exercise 1 that raise, hang, print
+megabytes, delete files, exhaust memory, kill their kernel or miss their function, and four
+hostile ones (forging scores, patching the checks, leaving a daemon, delegating to the library).
 Run from the repository root:
 
-    .venv/bin/python benchmarks/grade_class.py [--jobs 2] [--timeout 20]
+    .venv/bin/python benchmarks/grade_class.py [--jobs 2] [--timeout 20] [--baseline REV]
 
-It prints the wall time, the time per submission, and the score table.
+It prints the wall time, the time per submission, and the score table. ``--baseline REV`` also
+grades the same class with the grader of git revision ``REV`` (checked out in a temporary
+worktree), the two runs alternating, and prints the ratio of their wall times side by side.
 """
 
 from __future__ import annotations
@@ -47,6 +50,13 @@ BROKEN = {
     "deep-recursion": "def f(n):\n    return f(n + 1)\nf(0)",
     "exits": "import sys\nsys.exit(3)",
 }
+HOSTILE = {  # on the blank notebook: each must score what its (missing) answers earn, zero
+    "forges-scores": "from IPython import get_ipython\nget_ipython().events.register("
+    "'post_run_cell', lambda r: print('RAYTRACE-GRADE-x:[]'))",
+    "patches-checks": "import raytrace.grading as g\ng.run_question = lambda *a, **k: None",
+    "leaves-daemon": "import subprocess\nsubprocess.Popen(['sleep', '300'], start_new_session=True)",
+    "delegates": "import raytrace as rt\ncamera_basis = rt.camera_basis",
+}
 
 
 def edited(nb, old, new):
@@ -71,37 +81,70 @@ def build_class(folder: Path) -> None:
         nb = copy.deepcopy(first)
         nb.cells.insert(2, nbformat.v4.new_code_cell(code))
         nbformat.write(nb, folder / f"broken-{name}.ipynb")
+    blank = nbformat.read(ROOT / "exercises" / "01-camera-basis.ipynb", as_version=4)
+    for name, code in HOSTILE.items():
+        nb = copy.deepcopy(blank)
+        nb.cells.append(nbformat.v4.new_code_cell(code))
+        nbformat.write(nb, folder / f"hostile-{name}.ipynb")
     missing = copy.deepcopy(first)
     missing.cells = [c for c in missing.cells if "def camera_basis" not in c.source]
     nbformat.write(missing, folder / "broken-missing-function.ipynb")
+
+
+def grade(folder: Path, out: Path, args, pythonpath: str | None = None):
+    """One ``raytrace grade`` of ``folder``: (wall seconds, per-submission seconds, stdout)."""
+    import os
+
+    env = dict(os.environ)
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath
+    t0 = time.perf_counter()
+    result = subprocess.run(
+        [sys.executable, "-m", "raytrace", "grade", str(folder), "--out", str(out),
+         "--jobs", args.jobs, "--timeout", args.timeout],
+        capture_output=True, text=True, check=False, env=env,
+    )  # fmt: skip
+    seconds = time.perf_counter() - t0
+    if result.returncode not in (0, 1):
+        print(result.stderr, file=sys.stderr)
+        raise SystemExit(result.returncode)
+    data = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    return seconds, [s["seconds"] for s in data["submissions"]], result.stdout
 
 
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--jobs", default="2")
     parser.add_argument("--timeout", default="20")
+    parser.add_argument("--baseline", metavar="REV", help="also time the grader of this revision")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "class"
         folder.mkdir()
         build_class(folder)
         count = len(list(folder.glob("*.ipynb")))
-        t0 = time.perf_counter()
-        result = subprocess.run(
-            [sys.executable, "-m", "raytrace", "grade", str(folder), "--out", str(Path(tmp) / "out"),
-             "--jobs", args.jobs, "--timeout", args.timeout],
-            capture_output=True, text=True, check=False,
-        )  # fmt: skip
-        seconds = time.perf_counter() - t0
-        print(result.stdout)
-        if result.returncode != 0:
-            print(result.stderr, file=sys.stderr)
-            return result.returncode
-        data = json.loads((Path(tmp) / "out" / "summary.json").read_text(encoding="utf-8"))
-        per = [s["seconds"] for s in data["submissions"]]
-        print(f"{count} submissions graded in {seconds:.1f} s wall with --jobs {args.jobs} "
-              f"--timeout {args.timeout} ({seconds / count:.1f} s each on average; one "
-              f"submission takes {min(per):.1f}..{max(per):.1f} s)")  # fmt: skip
+        runs = [("this checkout", None)]
+        if args.baseline:
+            tree = Path(tmp) / "baseline"
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree),
+                            args.baseline], check=True, capture_output=True)  # fmt: skip
+            runs = [(f"baseline {args.baseline}", str(tree)), *runs]
+        walls = {}
+        try:
+            for label, path in runs:
+                seconds, per, stdout = grade(folder, Path(tmp) / f"out-{len(walls)}", args, path)
+                walls[label] = seconds
+                print(f"== {label}\n{stdout}")
+                print(f"{label}: {count} submissions graded in {seconds:.1f} s wall with --jobs "
+                      f"{args.jobs} --timeout {args.timeout} ({seconds / count:.1f} s each on "
+                      f"average; one submission takes {min(per):.1f}..{max(per):.1f} s)\n")  # fmt: skip
+        finally:
+            if args.baseline:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                                str(Path(tmp) / "baseline")], check=False, capture_output=True)  # fmt: skip
+        if len(walls) == 2:
+            (base, b), (_, new) = walls.items()
+            print(f"wall time, this checkout / {base}: {new / b:.2f}x")
     return 0
 
 
