@@ -20,6 +20,7 @@ import jax
 
 from . import __version__
 from .batch import cameras_from_json, orbit_cameras, render_batch_with_stats, write_frames
+from ._devices import use_all_cpu_cores
 from .cache import enable_compilation_cache
 from .files import write_atomic
 from .image import save_linear, save_png
@@ -715,7 +716,7 @@ def _grade(args: argparse.Namespace) -> int:
         out = Path(args.out if args.out != "grades" else "/autograder/results")
         sub = batch.grade_gradescope(source, out / "results.json", options)
         print(reports.feedback_text(sub))
-        return 0
+        return 1 if sub.status == "error" else 0  # Gradescope then reports its own failure
     if not args.submissions:
         raise UsageError("give the notebooks or folders to grade")
     for name in args.submissions:
@@ -794,6 +795,7 @@ def main(argv: list[str] | None = None) -> int:
         args = _parse(argv)
         if isinstance(args, int):
             return args
+        use_all_cpu_cores()  # one wavefront per core; before anything starts JAX
         enable_compilation_cache()  # a second run of the same shapes compiles nothing
         return args.func(args)
     except UsageError as err:

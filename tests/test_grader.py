@@ -290,3 +290,24 @@ def test_written_answers_are_collected_from_the_file_itself(tmp_path):
     from raytrace.grading.notebooks import written_answers
 
     assert written_answers(nb) == {"why-v-is-unit": "because"}
+
+
+def test_gradescope_mode_grades_the_one_submission_and_writes_results_json(tmp_path):
+    from raytrace.grading import batch
+
+    source = tmp_path / "submission"
+    source.mkdir()
+    (source / "my-notebook.ipynb").write_bytes(student_notebook())
+    results = tmp_path / "results" / "results.json"
+    sub = batch.grade_gradescope(source, results, options("honest-zero", exercise="01"))
+    data = json.loads(results.read_text())
+    assert sub.status == "graded" and data["tests"]
+    assert sum(t["score"] for t in data["tests"]) == 0
+    assert sum(t["max_score"] for t in data["tests"]) == sub.max_score
+    (source / "second.ipynb").write_bytes(student_notebook())
+    batch.grade_gradescope(source, results, options("honest-zero", exercise="01"))
+    assert "expected one notebook" in json.loads(results.read_text())["output"]
+    results.unlink()
+    (source / "second.ipynb").unlink()
+    sub = batch.grade_gradescope(source, results, options("never-starts", exercise="01"))
+    assert sub.status == "error" and not results.exists()  # an autograder failure, not a 0

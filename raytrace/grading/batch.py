@@ -71,7 +71,8 @@ def grade_gradescope(
     options: grader.Options | None = None,
 ) -> grader.Submission:
     """Gradescope's container is the sandbox: grade the one notebook handed in and write its
-    ``results.json``."""
+    ``results.json``. When the grader itself fails (status ``error``) no results are written, so
+    Gradescope shows an autograder failure to the instructor instead of a zero."""
     import json
 
     from ..files import write_atomic
@@ -86,6 +87,7 @@ def grade_gradescope(
         )  # fmt: skip
     else:
         sub = grader.grade_one(entries[0], "submission", options)
-    results.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(results, json.dumps(reports.gradescope_results(sub), indent=1).encode())
+    if sub.status != "error":
+        results.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(results, json.dumps(reports.gradescope_results(sub), indent=1).encode())
     return sub

@@ -75,7 +75,10 @@ class Submission:
     log: str = ""  # why the grader failed, from its worker's log (summary.json only)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """Everything but the absolute path: reports name a submission relative to its folder."""
+        data = dataclasses.asdict(self)
+        del data["path"]
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> Submission:

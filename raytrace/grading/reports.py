@@ -123,9 +123,8 @@ def gradescope_results(sub: Submission) -> dict:
                 "visibility": "after_published",
             })  # fmt: skip
     result: dict = {"tests": tests, "output": feedback_text(sub)}
-    if sub.status != "graded":
+    if sub.status == "refused":  # nothing gradable was handed in: the student's to fix
         result["score"] = 0
-        result["output"] = "Not graded: " + "; ".join(sub.notes) + "\nPlease tell your instructor."
     return result
 
 
