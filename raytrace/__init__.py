@@ -1,9 +1,10 @@
-"""raytrace: "Ray Tracing in One Weekend" (book 1, v4) as pure JAX functions."""
+"""raytrace: "Ray Tracing in One Weekend" (book 1, v4) as pure JAX functions.
 
-from ._devices import use_all_cpu_cores as _use_all_cpu_cores
+Importing raytrace changes no JAX setting. To render on every CPU core, call
+``raytrace.use_all_cpu_cores()`` before anything runs on JAX (the command line does).
+"""
 
-_use_all_cpu_cores()
-
+from ._devices import use_all_cpu_cores as use_all_cpu_cores
 from .batch import cameras_from_json as cameras_from_json
 from .batch import loop_render as loop_render
 from .batch import orbit_cameras as orbit_cameras
@@ -53,6 +54,7 @@ from .scene import save_scene as save_scene
 from .trace import ray_color as ray_color
 from .world import World as World
 from .world import camera_from_settings as camera_from_settings
+from .versions import check_pinned as check_pinned
 from .world import prepare as prepare
 
 __version__ = "0.1.0"

@@ -1,9 +1,10 @@
 """One JAX CPU device per core, so a render can run a wavefront on each.
 
 XLA runs one computation on one CPU thread; the renderer splits its samples into one shard per
-device instead. JAX fixes its CPU device count when its backend starts, so this must run before
-any JAX computation: importing ``raytrace`` first does it. Set ``RAYTRACE_CPU_DEVICES=1`` (or
-configure ``jax_num_cpu_devices`` yourself) to opt out.
+device instead. JAX fixes its CPU device count when its backend starts, so this must be asked for
+before any JAX computation. Importing ``raytrace`` changes nothing: call
+``raytrace.use_all_cpu_cores()`` first thing (the CLI does). ``RAYTRACE_CPU_DEVICES=N`` chooses
+the count (1 opts out); a ``jax_num_cpu_devices`` you configured yourself is left alone.
 """
 
 from __future__ import annotations
@@ -13,19 +14,37 @@ import os
 import jax
 
 
-def use_all_cpu_cores() -> None:
+def _wanted() -> int:
     wanted = os.environ.get("RAYTRACE_CPU_DEVICES")
     if wanted:
         if not wanted.strip().isdigit() or int(wanted) < 1:
             raise ValueError(f"RAYTRACE_CPU_DEVICES must be a whole number >= 1, got {wanted!r}")
-        count = int(wanted)
-    elif hasattr(os, "sched_getaffinity"):  # the cores this process may run on (Linux)
-        count = min(len(os.sched_getaffinity(0)), 8)
-    else:
-        count = min(os.cpu_count() or 1, 8)
-    if count <= 1 or jax.config.jax_num_cpu_devices not in (-1, 1):
-        return  # nothing to do, or the user chose already
+        return int(wanted)
+    if hasattr(os, "sched_getaffinity"):  # the cores this process may run on (Linux)
+        return min(len(os.sched_getaffinity(0)), 8)
+    return min(os.cpu_count() or 1, 8)
+
+
+def use_all_cpu_cores() -> int:
+    """Ask JAX for one CPU device per core (at most 8; ``RAYTRACE_CPU_DEVICES`` overrides).
+    Returns the CPU device count JAX will use.
+
+    Call it before anything runs on JAX. If JAX has already started with another count, it
+    raises ``RuntimeError`` saying so, rather than silently rendering on one core.
+    """
+    count = _wanted()
+    configured = jax.config.jax_num_cpu_devices
+    if configured not in (-1, count):  # the user chose already (or an earlier call did)
+        return configured
     try:
         jax.config.update("jax_num_cpu_devices", count)
-    except RuntimeError:
-        pass  # JAX already started: keep its devices
+    except RuntimeError:  # the backend is up: its device count is fixed
+        have = len(jax.devices("cpu"))
+        if have == count:
+            return count
+        raise RuntimeError(
+            f"raytrace.use_all_cpu_cores() was called after JAX started with {have} CPU "
+            f"device(s); call it before any JAX computation to get {count} (or set "
+            "RAYTRACE_CPU_DEVICES=1 to keep one)"
+        ) from None
+    return count

@@ -9,6 +9,9 @@ os.environ.setdefault("RAYTRACE_CACHE_DIR", str(Path(__file__).resolve().parents
 import jax
 import pytest
 
+import raytrace
+
+raytrace.use_all_cpu_cores()  # as the CLI does: the renderer's shards run on every core
 jax.config.update("jax_debug_key_reuse", True)
 
 try:

@@ -7,17 +7,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import np_unit
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from raytrace import Camera, camera_basis, get_ray, image_height_for, initialize
 
 # --- NumPy reference ---------------------------------------------------------------------------
-
-
-def np_unit(a):
-    a = np.asarray(a, np.float64)
-    return a / np.linalg.norm(a, axis=-1, keepdims=True)
 
 
 def np_basis(lookfrom, lookat, vup):

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import P_VALUE, assert_uniform, chi2_p_value, np_unit
 
 from raytrace.hittable import HitRecord
 from raytrace.kinds import Materials, code, scatter
@@ -20,15 +21,9 @@ from raytrace.material import (
 )
 
 N = 100_000
-P_VALUE = 1e-4
 
 
 # --- helpers -----------------------------------------------------------------------------------
-
-
-def np_unit(a):
-    a = np.asarray(a, np.float64)
-    return a / np.linalg.norm(a, axis=-1, keepdims=True)
 
 
 def np_dot(a, b):
@@ -46,26 +41,6 @@ def np_schlick(cosine, ri):
 
 def np_random_units(rng, n):
     return np_unit(rng.normal(size=(n, 3)))
-
-
-def chi2_threshold(dof, p=P_VALUE):
-    """Upper p-quantile of chi-square(dof) (Wilson-Hilferty), z from bisection on erfc."""
-    lo, hi = 0.0, 40.0
-    for _ in range(200):
-        mid = (lo + hi) / 2
-        lo, hi = (mid, hi) if 0.5 * math.erfc(mid / math.sqrt(2)) > p else (lo, mid)
-    z = (lo + hi) / 2
-    k = 2.0 / (9.0 * dof)
-    return dof * (1 - k + z * math.sqrt(k)) ** 3
-
-
-def assert_uniform(samples, lo, hi, bins=20):
-    samples = np.asarray(samples, np.float64).ravel()
-    counts, _ = np.histogram(samples, bins=bins, range=(lo, hi))
-    assert counts.sum() == samples.size
-    expected = samples.size / bins
-    stat = float(np.sum((counts - expected) ** 2 / expected))
-    assert stat < chi2_threshold(bins - 1), f"chi-square {stat:.1f} with {bins - 1} dof"
 
 
 def rec_for(normal, front_face=True, index=0, p=(0.0, 0.0, 0.0)):
@@ -247,7 +222,7 @@ def test_uniform_hemisphere_would_fail_the_cosine_test():
     cos = np.abs(d[:, 2])
     counts, _ = np.histogram(cos**2, bins=20, range=(0, 1))
     e = N / 20
-    assert np.sum((counts - e) ** 2 / e) > chi2_threshold(19)
+    assert chi2_p_value(float(np.sum((counts - e) ** 2 / e)), 19) < P_VALUE
 
 
 # --- Metal -------------------------------------------------------------------------------------

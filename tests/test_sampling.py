@@ -7,51 +7,11 @@ import math
 import jax
 import numpy as np
 import pytest
+from helpers import P_VALUE, assert_uniform, assert_uniform_2d, chi2_p_value, chi2_uniform
 
 from raytrace.sampling import pixel_jitter, random_in_unit_disk, random_unit_vector
 
-P_VALUE = 1e-4
 N = 100_000
-
-
-def normal_upper_quantile(p):
-    """z with P(Z > z) = p, by bisection on erfc."""
-    lo, hi = 0.0, 40.0
-    for _ in range(200):
-        mid = (lo + hi) / 2
-        if 0.5 * math.erfc(mid / math.sqrt(2)) > p:
-            lo = mid
-        else:
-            hi = mid
-    return (lo + hi) / 2
-
-
-def chi2_threshold(dof, p=P_VALUE):
-    """Upper p-quantile of chi-square(dof), Wilson-Hilferty approximation."""
-    z = normal_upper_quantile(p)
-    k = 2.0 / (9.0 * dof)
-    return dof * (1 - k + z * math.sqrt(k)) ** 3
-
-
-def chi2_uniform(samples, bins, lo, hi):
-    """Chi-square statistic of samples against the uniform distribution on [lo, hi)."""
-    samples = np.asarray(samples, np.float64).ravel()
-    assert samples.min() >= lo and samples.max() <= hi
-    counts, _ = np.histogram(samples, bins=bins, range=(lo, hi))
-    expected = samples.size / bins
-    return float(np.sum((counts - expected) ** 2 / expected))
-
-
-def assert_uniform(samples, lo, hi, bins=20):
-    stat = chi2_uniform(samples, bins, lo, hi)
-    assert stat < chi2_threshold(bins - 1), f"chi-square {stat:.1f} with {bins - 1} dof"
-
-
-def assert_uniform_2d(x, y, range_x, range_y, bins=10):
-    counts, _, _ = np.histogram2d(np.ravel(x), np.ravel(y), bins=bins, range=[range_x, range_y])
-    expected = np.size(x) / bins**2
-    stat = float(np.sum((counts - expected) ** 2 / expected))
-    assert stat < chi2_threshold(bins**2 - 1), f"chi-square {stat:.1f} with {bins**2 - 1} dof"
 
 
 # --- the statistical machinery itself ---------------------------------------------------------
@@ -70,11 +30,10 @@ def chi2_sf_series(x, dof):
 
 
 @pytest.mark.parametrize("dof", [1, 9, 19, 23, 99])
-def test_chi2_threshold_has_the_intended_tail_probability(dof):
-    assert abs(normal_upper_quantile(1e-4) - 3.719016) < 1e-5  # standard normal table
-    assert abs(chi2_sf_series(3.841459, 1) - 0.05) < 1e-6  # the series against a table value
-    tail = chi2_sf_series(chi2_threshold(dof), dof)
-    assert 0.3e-4 < tail < 3e-4, tail
+def test_chi2_p_value_is_the_chi_square_tail(dof):
+    assert abs(chi2_p_value(3.841459, 1) - 0.05) < 1e-6  # a table value
+    for x in (0.5 * dof, dof, 2.0 * dof + 10):  # against the incomplete-gamma series
+        assert abs(chi2_p_value(x, dof) - chi2_sf_series(x, dof)) < 1e-9
 
 
 def test_chi2_detects_a_wrong_sphere_sampler():
@@ -82,10 +41,10 @@ def test_chi2_detects_a_wrong_sphere_sampler():
     rng = np.random.default_rng(0)
     p = rng.uniform(-1, 1, (N, 3))
     p /= np.linalg.norm(p, axis=-1, keepdims=True)
-    assert chi2_uniform(p[:, 2], 20, -1, 1) > chi2_threshold(19)
+    assert chi2_p_value(chi2_uniform(p[:, 2], 20, -1, 1), 19) < P_VALUE
     # and r = u instead of sqrt(u) for the disk
     r = rng.uniform(0, 1, N)
-    assert chi2_uniform(r**2, 20, 0, 1) > chi2_threshold(19)
+    assert chi2_p_value(chi2_uniform(r**2, 20, 0, 1), 19) < P_VALUE
 
 
 # --- random_unit_vector -----------------------------------------------------------------------

@@ -4,10 +4,12 @@ import copy
 import json
 import math
 import os
+from importlib import resources
 
 import jax
 import numpy as np
 import pytest
+from helpers import schema_errors
 
 import raytrace as rt
 from raytrace.scene import (
@@ -23,8 +25,6 @@ from raytrace.scene import (
     white_furnace_scene,
 )
 
-SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "scenes")
-
 
 def doc():
     return scene_to_dict(rt.builtin_scene("lesson_camera"))
@@ -38,10 +38,37 @@ def test_builtin_scenes_load_and_round_trip(name, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name != "s.json"]  # no temporary left
 
 
-@pytest.mark.skipif(not os.path.isdir(SHARED), reason="shared/scenes not beside the checkout")
+SCHEMA = json.loads(resources.files("raytrace").joinpath("scene.schema.json").read_text())
+
+
 @pytest.mark.parametrize("name", BUILTIN_SCENES)
-def test_shipped_copies_equal_the_shared_scenes(name):
-    assert load_scene(os.path.join(SHARED, f"{name}.json")) == rt.builtin_scene(name)
+def test_shipped_scenes_and_what_raytrace_writes_follow_the_schema(name):
+    text = resources.files("raytrace").joinpath("scenes", f"{name}.json").read_text()
+    assert schema_errors(json.loads(text), SCHEMA) == []
+    assert schema_errors(scene_to_dict(rt.builtin_scene(name)), SCHEMA) == []
+
+
+@pytest.mark.parametrize(
+    "change, where",
+    [
+        (lambda d: d["camera"].update(vfov=180), "$.camera.vfov"),
+        (lambda d: d["camera"].pop("aspect_ratio"), "$.camera: matches 0 of the anyOf"),
+        (lambda d: d["camera"].update(lookfron=[1, 2, 3]), "$.camera.lookfron: not allowed"),
+        (lambda d: d["spheres"][0].update(radius=0), "$.spheres[0].radius"),
+        (lambda d: d["spheres"][1]["material"].update(type="glass"), "$.spheres[1].material"),
+        (lambda d: d["spheres"][1]["material"]["albedo"].append(0.5), "$.spheres[1].material"),
+        (lambda d: d.update(sky={"type": "constant"}), "$.sky"),
+        (lambda d: d.update(format="raytrace-scene/2"), "$.format"),
+        (lambda d: d["camera"].update(max_depth=2.5), "$.camera.max_depth"),
+    ],
+)
+def test_the_schema_rejects_what_raytrace_rejects(change, where):
+    d = doc()
+    change(d)
+    errors = schema_errors(d, SCHEMA)
+    assert any(e.startswith(where) for e in errors), errors
+    with pytest.raises(SceneError):
+        scene_from_dict(d)
 
 
 def test_python_builders_equal_the_shipped_files():

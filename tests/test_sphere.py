@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import np_unit
 
 from raytrace.material import scatter_lambertian
 from raytrace.ray import Ray
@@ -15,11 +16,6 @@ T_MIN = 0.001
 
 
 # --- NumPy reference ---------------------------------------------------------------------------
-
-
-def np_unit(a):
-    a = np.asarray(a, np.float64)
-    return a / np.linalg.norm(a, axis=-1, keepdims=True)
 
 
 def np_roots(centers, radii, o, d):
