@@ -16,6 +16,11 @@ from importlib import metadata, resources
 PIN = "constraints/course.txt"
 
 
+def pin_file():
+    """The course pin as a file path (for ``pip install -c``)."""
+    return resources.files("raytrace").joinpath(PIN)
+
+
 def pinned() -> dict[str, str]:
     """``{package: version}`` of the course pin (names lower-case, as pip normalises them)."""
     text = resources.files("raytrace").joinpath(PIN).read_text("utf-8")

@@ -14,17 +14,18 @@ from pathlib import Path
 from . import grader, reports, submissions
 
 
-def versions() -> dict[str, str]:
-    """The versions this grade was computed with (written into ``summary.json``)."""
-    from importlib import metadata
+def versions() -> dict:
+    """The versions this grade was computed with, and where they differ from the course pin
+    (written into ``summary.json``: the same key gives the same rays only on the same versions)."""
+    from .. import versions as pin
 
-    out = {"python": sys.version.split()[0]}
-    for name in ("raytrace", "jax", "jaxlib", "numpy", "nbclient", "ipykernel"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
+    have = pin.installed(["raytrace", "jax", "jaxlib", "numpy", "nbclient", "ipykernel"])
+    differ = pin.check_pinned(warn=False)
+    return {
+        "python": sys.version.split()[0],
+        **{name: version for name, version in have.items() if version},
+        "differs_from_course_pin": {k: {"pinned": a, "installed": b} for k, (a, b) in differ.items()},
+    }
 
 
 def grade_folder(

@@ -20,8 +20,8 @@ BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
 # copy of this repository. Change it here and rebuild (``raytrace exercises``) for your course.
 INSTALL_SOURCE = "git+https://github.com/raytrace-course/raytrace"
 SETUP = f"""\
-# Setup. In Colab, or any Python without raytrace, this installs it (a minute, once);
-# elsewhere it does nothing. Run it first.
+# Setup. In Colab, or any Python without raytrace, this installs it with the course's pinned
+# versions (a minute, once); elsewhere it only checks them. Run it first.
 import importlib.util
 import pathlib
 import subprocess
@@ -32,7 +32,15 @@ if importlib.util.find_spec("raytrace") is None:
     checkout = next((p for p in (here, *here.parents) if (p / "raytrace" / "__init__.py").exists()), None)
     source = str(checkout) if checkout else "{INSTALL_SOURCE}"
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", source], check=True)
-    importlib.invalidate_caches()  # let this running kernel find what pip just installed"""
+    importlib.invalidate_caches()  # let this running kernel find what pip just installed
+    import raytrace.versions
+
+    pin = raytrace.versions.pin_file()
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "-c", str(pin),
+                    *raytrace.versions.pinned()], check=True)
+import raytrace.versions
+
+raytrace.versions.check_pinned()  # warns, naming each package not at the course's version"""
 CELL = re.compile(r"^# %%(.*)$")
 ANSWER = re.compile(r"^\[answer\] ([a-z0-9]+(?:-[a-z0-9]+)*)$")  # a written answer's header
 STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
