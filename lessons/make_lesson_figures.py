@@ -1,10 +1,12 @@
-"""Render the figures of lessons 01-04 and 06 into ``lessons/figures/``.
+"""Draw the figures of lessons 01-04 and 06 into ``lessons/figures/``.
 
 Every picture is made with the library's own functions, as the lessons use them: the first two
 (the sky, the normals) trace one ray through each pixel centre with ``hit_spheres`` and
-``sky_color``, the rest are ``rt.render`` of a small scene. Images are 200x112 with modest sample
-counts, so the whole script runs in well under two minutes on two cores. Run it from anywhere:
-``.venv/bin/python lessons/make_lesson_figures.py``.
+``sky_color``, the rest are ``rt.render`` of a small scene, 200x112 with modest sample counts,
+except lesson 06's blur, which needs the book's 400x225 to be seen. The defocus diagram draws
+lesson 06's camera and ``get_ray``'s own rays with matplotlib. The whole script runs in two to
+three minutes on two cores; run it from anywhere: ``.venv/bin/python lessons/make_lesson_figures.py``
+(``--diagrams``: the diagram only, a few seconds).
 """
 
 from __future__ import annotations
@@ -15,8 +17,10 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import make_camera_figures as figs  # the sibling script: its diagram helpers and panels
 import matplotlib.image
 import numpy as np
+from matplotlib.figure import Figure
 
 import raytrace as rt
 from raytrace.sky import gradient_sky, sky_color
@@ -118,18 +122,115 @@ def three_materials():
 
 
 def defocus():
+    """Lesson 06's view at the book's full 400 x 225, where a pixel is small enough for the blur
+    to show: without a lens, the book's lens, a lens twice as wide, and the book's lens focused
+    farther away."""
     scene = rt.scene.lesson_camera_scene(
-        image_width=WIDTH, lookfrom=(-2.0, 2.0, 1.0), lookat=(0.0, 0.0, -1.0), vfov=20.0
+        image_width=400, lookfrom=(-2.0, 2.0, 1.0), lookat=(0.0, 0.0, -1.0), vfov=20.0
     )
-    sharp = render(scene, 64, 20)
-    blurred = render(scene.with_camera(defocus_angle=10.0, focus_dist=3.4), 64, 20)
-    save("defocus.png", side_by_side(rt.to_uint8(sharp), rt.to_uint8(blurred)))
+    lenses = (
+        ("no lens: defocus_angle 0", {}),
+        ("defocus_angle 10, focus_dist 3.4 (the book's)", {"defocus_angle": 10.0, "focus_dist": 3.4}),
+        ("defocus_angle 20, focus_dist 3.4", {"defocus_angle": 20.0, "focus_dist": 3.4}),
+        ("defocus_angle 10, focus_dist 4.0 (the metal ball)",
+         {"defocus_angle": 10.0, "focus_dist": 4.0}),
+    )  # fmt: skip
+    # 128 samples: less grain, so the blur is what one sees (and the PNG stays small).
+    images = [render(scene.with_camera(**lens), 128, 20) for _, lens in lenses]
+    dpi = 110  # figs.panels' resolution: each image is shown pixel for pixel
+    fig = figs.panels(images, [title for title, _ in lenses], 2, width=400 / dpi)
+    figs.save(fig, "defocus.png")
 
 
-def main() -> int:
+def defocus_diagram(folder: Path = FIGURES) -> Path:
+    """Lesson 06 from the side and face on: the defocus disk around ``lookfrom``, rays from it
+    that meet on the focus plane, and how far apart they are in front of it and behind it. The
+    camera is lesson 06's (``defocus_angle`` 10, ``focus_dist`` 3.4); the rays are ``get_ray``'s
+    own."""
+    focus_dist, angle = 3.4, 10.0
+    # An odd number of rows puts the middle row's centre on the view axis.
+    cam = rt.initialize(image_width=160, image_height=91, vfov=20.0, lookfrom=(-2.0, 2.0, 1.0),
+                        lookat=(0.0, 0.0, -1.0), defocus_angle=angle, focus_dist=focus_dist)  # fmt: skip
+    radius = float(np.linalg.norm(cam.defocus_disk_v))
+    np.testing.assert_allclose(radius, focus_dist * np.tan(np.radians(angle) / 2), rtol=1e-5)
+    i, j = 80, 45
+    keys = jax.random.split(jax.random.key(6), 400)
+    rays = jax.vmap(rt.get_ray, in_axes=(None, 0, None, None))(cam, keys, i, j)
+    origin = np.array([figs.in_frame(cam, o) for o in np.asarray(rays.origin)])
+    through = np.array([figs.in_frame(cam, p) for p in np.asarray(rt.at(rays, 1.0))])
+    np.testing.assert_allclose(through[:, 2], focus_dist, rtol=1e-5)  # t = 1: on the focus plane
+    far = 1.6
+
+    fig = Figure(figsize=(9.0, 2.6), dpi=110, layout="constrained")
+    side, face = fig.subplots(1, 2, gridspec_kw={"width_ratios": (3.2, 1)})
+    for ax in (side, face):
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+    # Side view: depth along -w to the right, height along v up.
+    for o, p in zip(origin[:60], through[:60]):
+        end = o + far * (p - o)
+        side.plot([o[2], end[2]], [o[1], end[1]], color=figs.ACCENT, lw=0.5, alpha=0.35)
+    apex = through.mean(axis=0)
+    for edge in (-radius, radius):
+        end = np.array([0, edge, 0]) + far * (apex - np.array([0, edge, 0]))
+        side.plot([0, end[2]], [edge, end[1]], color=figs.ACCENT, lw=1.4)
+    side.plot([0, far * focus_dist], [0, 0], color=figs.SOFT, lw=0.8, ls="--")
+    side.plot([0, 0], [-radius, radius], color=figs.INK, lw=4, solid_capstyle="butt")
+    side.text(-0.1, -radius - 0.04, "defocus disk, radius\nfocus_dist · tan(defocus_angle / 2)",
+              ha="left", va="top", fontsize=8)  # fmt: skip
+    side.text(-0.08, 0, "lookfrom", ha="right", va="center", fontsize=8)
+    half = 0.65
+    side.plot([focus_dist, focus_dist], [-half, half], color=figs.WARM, lw=1.6)
+    side.text(focus_dist, half + 0.04, "focus plane (the viewport)", color=figs.WARM,
+              ha="center", va="bottom", fontsize=8)  # fmt: skip
+    # The cone's angle, at its apex on the focus plane (the same angle opens behind it).
+    opening = np.degrees(np.arctan2(radius, focus_dist))
+    arc = np.radians(np.linspace(-opening, opening, 20))
+    side.plot(apex[2] + 1.0 * np.cos(arc), apex[1] + 1.0 * np.sin(arc), color=figs.INK, lw=1)
+    side.text(apex[2] + 1.05, apex[1] - 0.1, "defocus_angle", ha="left", va="top", fontsize=8)
+    figs.arrow(side, (0, -half - 0.1), (focus_dist, -half - 0.1), figs.INK, "focus_dist",
+               (0, -0.1), fontsize=8, lw=1, scale=9)  # fmt: skip
+    # The bundle's width at depths in front of and behind the focus plane.
+    for z in (0.5 * focus_dist, 1.5 * focus_dist):
+        spread = radius * abs(1 - z / focus_dist)
+        side.plot([z, z], [-spread, spread], color=figs.WARM, lw=2.2, solid_capstyle="butt")
+        side.text(z, spread + 0.04, f"depth {z:g}:\nblur radius {spread:.2f}", color=figs.WARM,
+                  ha="center", va="bottom", fontsize=7.5)  # fmt: skip
+    side.set_xlim(-0.9, far * focus_dist + 0.1)
+    side.set_ylim(-half - 0.32, half + 0.15)
+    side.set_title(f"from the side: defocus_angle {angle:g}, focus_dist {focus_dist:g}; "
+                   f"rays of get_ray for pixel ({i}, {j})", fontsize=8.5)  # fmt: skip
+    # Face on: where the rays start, in units of the disk's u and v.
+    lens = np.array([figs.in_frame(cam, o) for o in np.asarray(rays.origin)])[:, :2]
+    circle = np.linspace(0, 2 * np.pi, 100)
+    face.plot(radius * np.cos(circle), radius * np.sin(circle), color=figs.INK, lw=1)
+    face.plot(*lens.T, ".", color=figs.ACCENT, ms=2, alpha=0.5)
+    figs.arrow(face, (0, 0), (radius, 0), figs.WARM, lw=1.4, scale=9)
+    figs.arrow(face, (0, 0), (0, radius), figs.WARM, lw=1.4, scale=9)
+    white = {"fc": "white", "ec": "none", "pad": 0.5, "alpha": 0.8}
+    face.text(radius / 2, -0.02, "defocus_disk_u", color=figs.WARM, ha="center", va="top",
+              fontsize=7.5, bbox=white)  # fmt: skip
+    face.text(-0.02, radius / 2, "defocus_disk_v", color=figs.WARM, ha="right", va="center",
+              fontsize=7.5, rotation=90, bbox=white)  # fmt: skip
+    face.set_xlim(-1.3 * radius, 1.3 * radius)
+    face.set_ylim(-1.3 * radius, 1.3 * radius)
+    face.set_title(f"face on: {len(lens)} ray origins", fontsize=8.5)
+    return figs.save(fig, "defocus-diagram.png", folder)
+
+
+DIAGRAMS = (defocus_diagram,)
+RENDERS = (sky_gradient, normals, antialiasing, three_materials, defocus)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Every figure; ``--diagrams`` draws only the diagrams (a few seconds, no rendering)."""
+    argv = sys.argv[1:] if argv is None else argv
+    if set(argv) - {"--diagrams"}:
+        print(f"usage: {Path(__file__).name} [--diagrams]", file=sys.stderr)
+        return 2
     FIGURES.mkdir(exist_ok=True)
     t0 = time.perf_counter()
-    for make in (sky_gradient, normals, antialiasing, three_materials, defocus):
+    for make in DIAGRAMS if argv else DIAGRAMS + RENDERS:
         make()
     print(f"done in {time.perf_counter() - t0:.0f} s")
     return 0
