@@ -25,6 +25,7 @@ from jax.typing import ArrayLike
 from . import frames
 from .ray import Ray
 from .sampling import disk_from_uniform
+from .validate import camera_problem, image_height_for, whole_at_least
 from .vec import cross, unit
 
 
@@ -51,11 +52,6 @@ class Camera:
     image_width: int = dataclasses.field(metadata={"static": True})
     image_height: int = dataclasses.field(metadata={"static": True})
     defocus: bool = dataclasses.field(metadata={"static": True})
-
-
-def image_height_for(image_width: int, aspect_ratio: float) -> int:
-    """The book's rule: ``max(1, int(image_width / aspect_ratio))``."""
-    return max(1, int(image_width / aspect_ratio))
 
 
 def camera_basis(lookfrom: ArrayLike, lookat: ArrayLike, vup: ArrayLike):
@@ -99,8 +95,8 @@ def initialize(
     if image_height is None:
         _check_positive_number("aspect_ratio", aspect_ratio)
         image_height = image_height_for(int(image_width), float(aspect_ratio))
-    _check_size("image_width", image_width)
-    _check_size("image_height", image_height)
+    whole_at_least("image_width", image_width)
+    whole_at_least("image_height", image_height)
     _check_camera(vfov, lookfrom, lookat, vup, defocus_angle, focus_dist)
     if defocus is None:
         angle = _concrete(defocus_angle)
@@ -187,11 +183,6 @@ def _concrete(x) -> np.ndarray | None:
         raise ValueError(f"expected a number or vector, got {x!r}") from err
 
 
-def _check_size(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
-
-
 def _check_positive_number(name: str, value) -> None:
     x = _concrete(value)
     if x is not None and not (np.all(np.isfinite(x)) and np.all(x > 0)):
@@ -199,41 +190,14 @@ def _check_positive_number(name: str, value) -> None:
 
 
 def _check_camera(vfov, lookfrom, lookat, vup, defocus_angle, focus_dist) -> None:
-    vectors = {"lookfrom": lookfrom, "lookat": lookat, "vup": vup}
-    concrete = {}
-    for name, value in vectors.items():
-        x = _concrete(value)
-        if x is None:
-            continue
-        if x.shape[-1:] != (3,):
-            raise ValueError(f"{name} must be 3 numbers, got {value!r}")
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"{name} must be finite, got {value!r}")
-        concrete[name] = x
-    f = _concrete(vfov)
-    if f is not None and not (np.all(np.isfinite(f)) and np.all((f > 0) & (f < 180))):
-        raise ValueError(f"vfov must be between 0 and 180 degrees (exclusive), got {vfov!r}")
-    a = _concrete(defocus_angle)
-    if a is not None and not (np.all(np.isfinite(a)) and np.all((a >= 0) & (a < 180))):
-        raise ValueError(f"defocus_angle must be >= 0 and < 180 degrees, got {defocus_angle!r}")
-    _check_positive_number("focus_dist", focus_dist)
-    if len(concrete) == 3:
-        view = concrete["lookfrom"] - concrete["lookat"]
-        dist = np.linalg.norm(view, axis=-1)
-        if np.any(dist == 0):
-            raise ValueError(
-                f"lookfrom {lookfrom!r} equals lookat {lookat!r}: the view direction is undefined"
-            )
-        up = concrete["vup"]
-        up_len = np.linalg.norm(up, axis=-1)
-        if np.any(up_len == 0):
-            raise ValueError(f"vup must not be the zero vector, got {vup!r}")
-        sin_angle = np.linalg.norm(np.cross(up, view), axis=-1) / (up_len * dist)
-        if np.any(sin_angle < 1e-12):
-            raise ValueError(
-                f"vup {vup!r} is parallel to the view direction lookat - lookfrom: "
-                "'up' is undefined"
-            )
+    """The camera rules (``validate.camera_problem``) on the values known on the host."""
+    values = {
+        "vfov": vfov, "lookfrom": lookfrom, "lookat": lookat, "vup": vup,
+        "defocus_angle": defocus_angle, "focus_dist": focus_dist,
+    }  # fmt: skip
+    key, problem = camera_problem(**{k: _concrete(v) for k, v in values.items()})
+    if key:
+        raise ValueError(f"{key} {problem}, got {values[key]!r}")
 
 
 __all__ = ["Camera", "camera_basis", "get_ray", "image_height_for", "initialize"]

@@ -19,8 +19,8 @@ from pathlib import Path
 import jax
 
 from . import __version__
-from .batch import cameras_from_json, orbit_cameras, render_batch_with_stats, write_frames
 from ._devices import use_all_cpu_cores
+from .batch import cameras_from_json, orbit_cameras, render_batch_with_stats, write_frames
 from .cache import enable_compilation_cache
 from .files import write_atomic
 from .image import save_linear, save_png
@@ -350,14 +350,24 @@ def _parse(argv: list[str]) -> argparse.Namespace | int:
 # --- flag values ------------------------------------------------------------------------------
 
 
-def _number(flag: str, text: str) -> float:
+def _flag_float(flag: str, text: str) -> float:
     try:
         return float(text)
     except ValueError:
         raise UsageError(f"{flag}: expected a number, got {text!r}") from None
 
 
-def _whole(flag: str, text: str) -> int | float:
+def _flag_count(flag: str, text: str, minimum: int = 1) -> int:
+    """The rule "a whole number >= minimum" for a flag (``3``, ``3.0`` and ``3e0`` are 3)."""
+    n = _flag_whole(flag, text)
+    if isinstance(n, float) and n.is_integer():
+        n = int(n)
+    if isinstance(n, float) or n < minimum:
+        raise UsageError(f"{flag}: expected a whole number >= {minimum}, got {text!r}")
+    return n
+
+
+def _flag_whole(flag: str, text: str) -> int | float:
     """An int, or a float for the scene's checks to reject (``2.5``) or accept (``1e3``)."""
     try:
         return int(text)
@@ -400,9 +410,9 @@ def _camera_changes(args: argparse.Namespace) -> dict[str, tuple[str, object]]:
         if flag in VECTOR_FLAGS:
             value = _vector(flag, text)
         elif flag in INT_FLAGS:
-            value = _whole(flag, text)
+            value = _flag_whole(flag, text)
         else:
-            value = _number(flag, text)
+            value = _flag_float(flag, text)
         changes[key] = (flag, value)
     return changes
 
@@ -573,11 +583,7 @@ def _batch(args: argparse.Namespace) -> int:
     scene = _apply(scene, _camera_changes(args))
     seed = _seed(args.seed)
     if args.orbit is not None:
-        n = _whole("--orbit", args.orbit)
-        if isinstance(n, float) and n.is_integer():
-            n = int(n)
-        if isinstance(n, float) or n < 1:
-            raise UsageError(f"--orbit: expected a whole number >= 1, got {args.orbit!r}")
+        n = _flag_count("--orbit", args.orbit)
         c = scene.camera
         if n * c.samples_per_pixel * c.image_width * c.image_height >= 2**31:  # before any work
             raise UsageError(
@@ -688,18 +694,14 @@ def _grade(args: argparse.Namespace) -> int:
         )
     from .grading import batch, grader, registry, reports, sandbox, submissions
 
-    timeout = _number("--timeout", args.timeout)
+    timeout = _flag_float("--timeout", args.timeout)
     if not timeout > 0:
         raise UsageError(f"--timeout: expected a number of seconds > 0, got {args.timeout!r}")
-    budget = _number("--submission-timeout", args.submission_timeout)
+    budget = _flag_float("--submission-timeout", args.submission_timeout)
     if not budget >= timeout:
         raise UsageError(f"--submission-timeout: expected at least --timeout, got {budget!r}")
-    memory = _whole("--memory", args.memory)
-    if memory < 256:
-        raise UsageError(f"--memory: expected at least 256 (MB), got {args.memory!r}")
-    jobs = _whole("--jobs", args.jobs)
-    if jobs < 1:
-        raise UsageError(f"--jobs: expected a whole number >= 1, got {args.jobs!r}")
+    memory = _flag_count("--memory", args.memory, minimum=256)
+    jobs = _flag_count("--jobs", args.jobs)
     exercise = None
     if args.exercise:
         try:

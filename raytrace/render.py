@@ -30,6 +30,7 @@ import numpy as np
 from .camera import Camera, get_ray
 from .scene import Scene
 from .trace import Path, bounce, camera_path, ray_color, sample_keys
+from .validate import render_counts, whole_at_least
 from .world import World, prepare
 
 DEFAULT_LANES = 1024
@@ -131,9 +132,7 @@ def _init(camera: Camera, world: World, plan: _Plan, lanes: int) -> Wavefront:
         next_sample=jnp.minimum(jnp.int32(lanes), plan.total),
         finished=jnp.int32(0),
         segments=jnp.float32(0),
-        image=jnp.zeros(
-            (_n_pixels(camera) * camera.center.shape[0], 3), world.dtype
-        ),
+        image=jnp.zeros((_n_pixels(camera) * camera.center.shape[0], 3), world.dtype),
     )
 
 
@@ -226,13 +225,6 @@ def default_shards() -> int:
     return jax.device_count()
 
 
-def _check_counts(spp, max_depth) -> tuple[int, int]:
-    for name, value in (("samples_per_pixel", spp), ("max_depth", max_depth)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
-    return int(spp), int(max_depth)
-
-
 class RenderStats(NamedTuple):
     """``seconds``: tracing time, compilation excluded; ``compile_seconds``: compiling (or
     fetching from a cache) the kernels; ``segments``: ray segments traced; ``samples``."""
@@ -264,9 +256,9 @@ def render_prepared(
     ``[H, W, 3]`` (``[B, H, W, 3]`` when ``batched``) and timing figures. When ``batched``,
     camera ``b`` draws from ``fold_in(key, b)``, or from ``keys[b]`` if ``keys`` (a ``[B]`` key
     array) is given; ``key`` is then unused."""
-    spp, max_depth = _check_counts(samples_per_pixel, max_depth)
-    if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
-        raise ValueError(f"lanes must be a whole number >= 1, got {lanes!r}")
+    spp = whole_at_least("samples_per_pixel", samples_per_pixel)
+    max_depth = whole_at_least("max_depth", max_depth)
+    lanes = whole_at_least("lanes", lanes)
     n_shards = default_shards() if shards is None else int(shards)
     if not batched:  # one camera is a batch of one
         camera = jax.tree.map(lambda x: x[None], camera)
@@ -374,8 +366,7 @@ def render_with_stats(
     """``render``, also returning a :class:`RenderStats` (seconds, ray segments, samples).
     ``shards`` (default: every device) is how many wavefronts run side by side;
     ``specialise=False`` uses the general kernel (see ``world.prepare``)."""
-    spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
-    depth = scene.camera.max_depth if max_depth is None else max_depth
+    spp, depth = render_counts(scene, samples_per_pixel, max_depth)
     if precision not in ("float32", "float64"):
         raise ValueError(f"precision must be 'float32' or 'float64', got {precision!r}")
     with jax.enable_x64(precision == "float64"):
@@ -399,8 +390,7 @@ def render_batch(
 ) -> jax.Array:
     """Render one scene through a stack of cameras (leading axis ``B``, one image size) in one
     jitted call: ``[B, H, W, 3]``. Camera ``b`` draws from ``fold_in(key, b)``."""
-    spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
-    depth = scene.camera.max_depth if max_depth is None else max_depth
+    spp, depth = render_counts(scene, samples_per_pixel, max_depth)
     kernel_camera, world = prepare(scene, cameras)
     return render_prepared(
         kernel_camera, world, key, spp, depth, lanes=lanes, progress=progress, batched=True
@@ -415,9 +405,7 @@ def render_per_ray(
     Same samples, same image as ``render`` (up to float summation order), but every vmapped batch
     runs as long as its longest path: use it to read, not to render.
     """
-    spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
-    depth = scene.camera.max_depth if max_depth is None else max_depth
-    spp, depth = _check_counts(spp, depth)
+    spp, depth = render_counts(scene, samples_per_pixel, max_depth)
     kernel_camera, world = prepare(scene, camera)
     return _render_per_ray(kernel_camera, world, key, spp, depth)
 
@@ -425,7 +413,8 @@ def render_per_ray(
 def render_per_ray_compiled(scene: Scene, samples_per_pixel: int, max_depth: int, camera=None):
     """``(run, compile_seconds)``: ``render_per_ray`` compiled ahead of time for these sizes, and
     ``run(key) -> image``, so a benchmark can time compiling and tracing apart."""
-    spp, depth = _check_counts(samples_per_pixel, max_depth)
+    spp = whole_at_least("samples_per_pixel", samples_per_pixel)
+    depth = whole_at_least("max_depth", max_depth)
     kernel_camera, world = prepare(scene, camera)
     t0 = time.perf_counter()
     compiled = _render_per_ray.lower(kernel_camera, world, jax.random.key(0), spp, depth).compile()

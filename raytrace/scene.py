@@ -24,7 +24,19 @@ from .hittable import SHAPES, shape_kind_of
 from .kinds import MATERIALS, kind_of
 from .material import Dielectric, Lambertian, Metal
 from .sphere import Sphere
-from .validate import CHECKS, SceneError, Vec3, integer, json_object, number, radiance, vec3
+from .validate import (
+    CHECKS,
+    SceneError,
+    Vec3,
+    camera_problem,
+    image_height_for,
+    integer,
+    json_object,
+    number,
+    positive,
+    radiance,
+    vec3,
+)
 
 FORMAT = "raytrace-scene/1"
 BUILTIN_SCENES = ("lesson_camera", "lesson_wide", "final_cover", "white_furnace")
@@ -69,7 +81,7 @@ class CameraSettings:
     def image_height(self) -> int:
         if self.height is not None:
             return self.height
-        return max(1, int(self.image_width / self.aspect_ratio))
+        return image_height_for(self.image_width, self.aspect_ratio)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,41 +172,29 @@ def _camera_from_dict(obj: Any) -> CameraSettings:
     width = integer(obj["image_width"], "camera.image_width")
     aspect = height = None
     if "aspect_ratio" in obj:
-        aspect = number(obj["aspect_ratio"], "camera.aspect_ratio")
-        if aspect <= 0:
-            raise SceneError(f"camera.aspect_ratio: must be > 0, got {aspect}")
+        aspect = positive(obj["aspect_ratio"], "camera.aspect_ratio")
     if "image_height" in obj:
         height = integer(obj["image_height"], "camera.image_height")
     if aspect is None and height is None:
         raise SceneError("camera.aspect_ratio: missing (give aspect_ratio or image_height)")
-    if aspect is not None and height is not None and height != max(1, int(width / aspect)):
+    if aspect is not None and height is not None and height != image_height_for(width, aspect):
         raise SceneError(
             f"camera.image_height: {height} disagrees with image_width / aspect_ratio "
-            f"(which gives {max(1, int(width / aspect))})"
+            f"(which gives {image_height_for(width, aspect)})"
         )
     d = CameraSettings()
-    vfov = number(obj.get("vfov", d.vfov), "camera.vfov")
-    if not 0 < vfov < 180:
-        raise SceneError(f"camera.vfov: must be between 0 and 180 degrees (exclusive), got {vfov}")
-    lookfrom = vec3(obj.get("lookfrom", d.lookfrom), "camera.lookfrom")
-    lookat = vec3(obj.get("lookat", d.lookat), "camera.lookat")
-    vup = vec3(obj.get("vup", d.vup), "camera.vup")
-    view = np.subtract(lookat, lookfrom)
-    if not np.any(view):
-        raise SceneError(f"camera.lookat: equals lookfrom {list(lookfrom)}; the view is undefined")
-    if not np.any(vup):
-        raise SceneError("camera.vup: must not be the zero vector")
-    sin_angle = np.linalg.norm(np.cross(vup, view)) / (np.linalg.norm(vup) * np.linalg.norm(view))
-    if sin_angle < 1e-12:
-        raise SceneError(
-            f"camera.vup: {list(vup)} is parallel to lookat - lookfrom; 'up' is undefined"
-        )
-    defocus_angle = number(obj.get("defocus_angle", d.defocus_angle), "camera.defocus_angle")
-    if not 0 <= defocus_angle < 180:
-        raise SceneError(f"camera.defocus_angle: must be >= 0 and < 180, got {defocus_angle}")
-    focus_dist = number(obj.get("focus_dist", d.focus_dist), "camera.focus_dist")
-    if focus_dist <= 0:
-        raise SceneError(f"camera.focus_dist: must be > 0, got {focus_dist}")
+    values = {
+        "vfov": number(obj.get("vfov", d.vfov), "camera.vfov"),
+        "lookfrom": vec3(obj.get("lookfrom", d.lookfrom), "camera.lookfrom"),
+        "lookat": vec3(obj.get("lookat", d.lookat), "camera.lookat"),
+        "vup": vec3(obj.get("vup", d.vup), "camera.vup"),
+        "defocus_angle": number(obj.get("defocus_angle", d.defocus_angle), "camera.defocus_angle"),
+        "focus_dist": number(obj.get("focus_dist", d.focus_dist), "camera.focus_dist"),
+    }
+    key, problem = camera_problem(**{k: np.asarray(v, np.float64) for k, v in values.items()})
+    if key:
+        raise SceneError(f"camera.{key}: {problem}, got {_as_list(values[key])}")
+    vfov, lookfrom, lookat, vup, defocus_angle, focus_dist = values.values()
     return CameraSettings(
         image_width=width,
         aspect_ratio=aspect,

@@ -116,6 +116,14 @@ VECTOR_CHECKS = frozenset({"vec3", "color", "radiance"})
 """The checks whose value is three numbers (a ``[3]`` kernel array per primitive)."""
 
 
+def render_counts(scene, samples_per_pixel=None, max_depth=None) -> tuple[int, int]:
+    """``(samples_per_pixel, max_depth)``: the ones given, else the scene's own, each checked
+    to be a whole number >= 1."""
+    spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
+    depth = scene.camera.max_depth if max_depth is None else max_depth
+    return whole_at_least("samples_per_pixel", spp), whole_at_least("max_depth", depth)
+
+
 # --- the camera -------------------------------------------------------------------------------
 
 
@@ -147,13 +155,13 @@ def camera_problem(vfov, lookfrom, lookat, vup, defocus_angle, focus_dist) -> tu
         return "defocus_angle", "must be >= 0 and < 180 degrees"
     f = focus_dist
     if f is not None and not (np.all(np.isfinite(f)) and np.all(f > 0)):
-        return "focus_dist", "must be a finite number > 0"
+        return "focus_dist", "must be > 0 (and finite)"
     if any(x is None for x in vectors.values()):
         return "", ""
     view = lookat - lookfrom
     dist = np.linalg.norm(view, axis=-1)
     if np.any(dist == 0):
-        return "lookat", "equals lookfrom: the view direction is undefined"
+        return "lookat", f"equals lookfrom {_show(lookfrom)}: the view direction is undefined"
     up_len = np.linalg.norm(vup, axis=-1)
     if np.any(up_len == 0):
         return "vup", "must not be the zero vector"
@@ -161,6 +169,10 @@ def camera_problem(vfov, lookfrom, lookat, vup, defocus_angle, focus_dist) -> tu
     if np.any(sin_angle < 1e-12):
         return "vup", "is parallel to the view direction lookat - lookfrom: 'up' is undefined"
     return "", ""
+
+
+def _show(x) -> str:
+    return str(np.asarray(x).tolist())
 
 
 __all__ = [
@@ -177,6 +189,7 @@ __all__ = [
     "number",
     "positive",
     "radiance",
+    "render_counts",
     "vec3",
     "whole_at_least",
 ]

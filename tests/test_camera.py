@@ -429,7 +429,7 @@ def test_degenerate_camera_raises_value_error_naming_the_value(name, value):
 
 
 def test_lookfrom_equal_to_lookat_names_both():
-    with pytest.raises(ValueError, match=r"lookfrom.*lookat") as info:
+    with pytest.raises(ValueError, match=r"lookat equals lookfrom") as info:
         initialize(**dict(BASE, lookfrom=(1.0, 2.0, 3.0), lookat=(1.0, 2.0, 3.0)))
     assert repr((1.0, 2.0, 3.0)) in str(info.value)
 

@@ -61,7 +61,7 @@ BAD = [
     # built-in scenes and commands
     (["render", "lesson_camra"], "did you mean 'lesson_camera'?"),
     (["rendr"], "did you mean render?"),
-    (["grade"], "SUBMISSION"),
+    (["grade"], "give the notebooks or folders to grade"),
     (["grade", "nowhere.ipynb"], "nowhere.ipynb"),
     (["grade", ".", "--timeout", "0"], "--timeout"),
     (["bench", "--quik"], "did you mean --quick?"),
