@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import kinds as material_kinds
+from .accel import accelerate
 from .camera import Camera, initialize
 from .frames import to_frame
 from .hittable import SHAPES, nearest_hit
@@ -152,10 +153,13 @@ def prepare(
         return jnp.asarray(x, dtype)
 
     groups = {key: objects for key, objects in distinct_objects(scene).items() if objects}
+    # Each shape kind in the camera frame, in float64, then cast; spheres enough to pay for it
+    # also get their acceleration structure, built here on those float64 numbers (``accel``).
     shapes = tuple(
-        to_frame(SHAPES[key].to_arrays(objects), rotation, origin, cast)
+        accelerate(to_frame(SHAPES[key].to_arrays(objects), rotation, origin), rotation, cast,
+                   naive=naive)
         for key, objects in groups.items()
-    )
+    )  # fmt: skip
     codes, params = material_kinds.pack(
         [o.material for objects in groups.values() for o in objects]
     )

@@ -1,0 +1,265 @@
+"""An acceleration structure for the nearest hit: clusters of spheres behind bounding boxes.
+
+Testing every sphere makes a ray's cost grow with the scene. The book's next volume answers with a
+bounding volume hierarchy; this module builds the shape of one that suits XLA, chosen by
+measurement (``benchmarks/nearest_hit.py``) over a stackless binary BVH and a uniform grid:
+
+* **Built on the host, in float64, in the camera frame** that ``world.prepare`` moves the scene
+  into. The small spheres are split at the median of their centres along the widest axis, again
+  and again, into ``clusters`` of ``width`` spheres each (the last one padded), and each cluster
+  gets the box around its spheres, padded by more than float32 rounding can move a hit.
+  The split depends only on the number of spheres, so the arrays' shapes do too: moving the camera
+  changes the boxes' values, never the kernel.
+* **Big spheres stay out.** A sphere far bigger than the rest (the ground of radius 1000) would
+  make every box that held it useless, so such spheres are tested by every ray, as today.
+* **Traversal, per ray:** one vectorised test of the ray against every box gives each cluster's
+  entry distance; then, nearest box first, the ray tests a box's ``width`` spheres at once (the
+  same test as brute force, ``sphere.sphere_t``) and stops when the next box starts beyond the
+  nearest hit found. Vmapped over a wavefront, that loop runs until the wavefront's slowest ray is
+  done; with boxes tight around ~32 spheres that is a handful of steps.
+
+**The same image as brute force.** A ray's nearest hit is the smallest ``t``, ties going to the
+lowest sphere index, exactly as ``sphere.nearest`` chooses; every sphere whose ``t`` could be
+that small sits in a box the ray enters no later than ``t`` (the padding sees to it), and each
+sphere's ``t`` is the same float32 computation as in brute force. So the hit, and the image, is
+the same bit for bit (``tests/test_accel.py`` checks it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .hittable import T_MIN, Interval
+from .ray import Ray
+from .sphere import Spheres, sphere_t
+from .sphere import nearest as brute_nearest
+
+MIN_SPHERES = 64
+"""Below this many spheres a scene keeps the brute-force test: nothing to gain (measured)."""
+
+WIDTH = 32
+"""Spheres per cluster: one cluster is tested as one vector."""
+
+BIG = 8.0
+"""A sphere with more than ``BIG`` times the median radius is tested by every ray."""
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Clusters:
+    """The structure, as arrays: ``lo, hi: [3, C]``, the clusters' boxes (a row per axis); ``center: [C W, 3]``,
+    ``radius: [C W]``, the spheres in cluster order; ``index: [C W]`` int32, each one's index in
+    the world's spheres (-1 for padding); ``big: [m]`` int32, the spheres every ray tests;
+    ``axes: [3, 3]``, the rotation from the camera frame to the boxes' frame (the boxes are
+    aligned with the world's axes, along which scenes tend to be laid out). ``width`` (static)
+    is ``W``."""
+
+    lo: jax.Array
+    hi: jax.Array
+    center: jax.Array
+    radius: jax.Array
+    index: jax.Array
+    big: jax.Array
+    axes: jax.Array
+    width: int = dataclasses.field(metadata={"static": True})
+
+
+def _split(centers: np.ndarray, order: np.ndarray, width: int) -> list[np.ndarray]:
+    """Median splits of ``order`` (indices into ``centers``) into groups of ``width`` (the last
+    may be smaller); the sizes depend on ``len(order)`` alone."""
+    if len(order) <= width:
+        return [order]
+    points = centers[order]
+    axis = int(np.argmax(points.max(axis=0) - points.min(axis=0)))
+    n_left = width * ((len(order) + width - 1) // width // 2)  # whole clusters on the left
+    ranked = order[np.argsort(points[:, axis], kind="stable")]
+    return _split(centers, ranked[:n_left], width) + _split(centers, ranked[n_left:], width)
+
+
+def big_spheres(radii: np.ndarray) -> np.ndarray:
+    """Indices of the spheres every ray tests (a rule on radii alone: rotation-invariant)."""
+    return np.flatnonzero(radii > BIG * np.median(radii)).astype(np.int32)
+
+
+def use_clusters(n_spheres: int) -> bool:
+    """Whether a scene of ``n_spheres`` gets clusters (static: decided when tracing)."""
+    return n_spheres >= MIN_SPHERES
+
+
+def build(
+    centers: np.ndarray, radii: np.ndarray, axes=None, *, width: int = WIDTH, dtype=jnp.float32
+) -> Clusters:
+    """Clusters for spheres ``centers: [n, 3]``, ``radii: [n]`` (float64, the camera frame),
+    as ``dtype`` arrays; ``axes: [3, 3]`` (default: the camera's) turns a camera-frame vector
+    into the frame the boxes are aligned with."""
+    axes = np.eye(3) if axes is None else np.asarray(axes, np.float64)
+    camera_centers = np.asarray(centers, np.float64).reshape(-1, 3)
+    centers = camera_centers @ axes.T
+    radii = np.asarray(radii, np.float64)
+    big = big_spheres(radii)
+    small = np.setdiff1d(np.arange(len(radii)), big).astype(np.int64)
+    groups = _split(centers, small, width) if len(small) else []
+    n_clusters = len(groups)
+    index = np.full((n_clusters, width), -1, np.int32)
+    for c, g in enumerate(groups):
+        index[c, : len(g)] = g
+    safe = np.maximum(index, 0)
+    c, r = centers[safe], radii[safe]
+    valid = (index >= 0)[..., None]
+    lo = np.where(valid, c - r[..., None], np.inf).min(axis=1)
+    hi = np.where(valid, c + r[..., None], -np.inf).max(axis=1)
+    # Padding: more than the float32 sphere test's rounding (about eps x the distance from the
+    # camera, and the radius), so no hit that test reports lies outside its box.
+    eps = float(np.finfo(np.dtype(dtype)).eps)
+    reach = np.maximum(np.abs(lo), np.abs(hi)).max(axis=1, keepdims=True)
+    pad = 64 * eps * (reach + (hi - lo).max(axis=1, keepdims=True)) + 1e-6
+    lo, hi = lo - pad, hi + pad
+    # The spheres themselves stay the very numbers brute force tests (camera frame, one cast).
+    center = np.where(valid, camera_centers[safe], 0.0).reshape(-1, 3)
+    radius = np.where(index >= 0, r, 0.0).reshape(-1)
+    cast = lambda x: jnp.asarray(x, dtype)
+    return Clusters(
+        cast(lo.T), cast(hi.T), cast(center), cast(radius), jnp.asarray(index.reshape(-1)),
+        jnp.asarray(big), cast(axes), width,
+    )  # fmt: skip
+
+
+def box_entry(lo: jax.Array, hi: jax.Array, ray: Ray, t_max=jnp.inf) -> jax.Array:
+    """``[C]``: where the ray enters each box ``lo, hi: [3, C]`` (the slab test), ``inf`` if it
+    misses it or the box lies wholly behind ``T_MIN`` or beyond ``t_max``. Written on coordinate
+    rows, as ``sphere.sphere_t`` is, so that XLA fuses it into one loop over the boxes."""
+    d = ray.direction
+    tiny = jnp.asarray(1e-30, d.dtype)
+    inv = 1.0 / jnp.where(jnp.abs(d) < tiny, jnp.where(d < 0, -tiny, tiny), d)
+    near = far = None
+    for axis in range(3):
+        t0 = (lo[axis] - ray.origin[axis]) * inv[axis]
+        t1 = (hi[axis] - ray.origin[axis]) * inv[axis]
+        n, f = jnp.minimum(t0, t1), jnp.maximum(t0, t1)
+        near = n if near is None else jnp.maximum(near, n)
+        far = f if far is None else jnp.minimum(far, f)
+    hit = (near <= far) & (far >= T_MIN) & (near <= t_max)
+    return jnp.where(hit, near, jnp.inf)
+
+
+def _turn(axes, v):
+    """``axes @ v`` written out, so that it fuses with what uses it."""
+    return jnp.stack([axes[r, 0] * v[0] + axes[r, 1] * v[1] + axes[r, 2] * v[2] for r in range(3)])
+
+
+def _better(t, i, best_t, best_i):
+    """Brute force's order: the smaller ``t``, then the lower index."""
+    return (t < best_t) | ((t == best_t) & (i < best_i))
+
+
+def nearest(
+    clusters: Clusters, spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, inside=None,
+    t_max=jnp.inf,
+):  # fmt: skip
+    """``(t, index)`` of the nearest sphere along one ray with ``t_min < t < t_max``, as
+    ``sphere.nearest`` finds it (``inf`` and any index on a miss)."""
+    w = clusters.width
+    dtype = ray.direction.dtype
+    n_big = clusters.big.shape[0]
+    none = jnp.int32(2**30)
+    if n_big:
+        big = Spheres(spheres.center[clusters.big], spheres.radius[clusters.big])
+        big_left = jnp.min(jnp.where(clusters.big == left, jnp.arange(n_big), n_big))
+        best_t, k = brute_nearest(big, ray, big_left, t_min, inside=inside, t_max=t_max)
+        best_i = jnp.where(best_t < jnp.inf, clusters.big[k], none)
+    else:
+        best_t, best_i = jnp.asarray(jnp.inf, dtype), none
+    box_ray = Ray(_turn(clusters.axes, ray.origin), _turn(clusters.axes, ray.direction))
+    entry = box_entry(clusters.lo, clusters.hi, box_ray, jnp.minimum(best_t, t_max))
+    n_clusters = entry.shape[0]
+    lanes = jnp.arange(w, dtype=jnp.int32)
+
+    def visit(c, best_t, best_i):
+        start = c * w
+        index = jax.lax.dynamic_slice_in_dim(clusters.index, start, w)
+        group = Spheres(
+            jax.lax.dynamic_slice_in_dim(clusters.center, start, w),
+            jax.lax.dynamic_slice_in_dim(clusters.radius, start, w),
+        )
+        local_left = jnp.min(jnp.where(index == left, lanes, w))
+        t = sphere_t(group, ray, local_left, t_min, inside=inside, t_max=t_max)
+        t = jnp.where(index >= 0, t, jnp.inf)
+        t_c = jnp.min(t)
+        i_c = jnp.min(jnp.where(t == t_c, index, none))
+        better = _better(t_c, i_c, best_t, best_i)
+        return jnp.where(better, t_c, best_t), jnp.where(better, i_c, best_i)
+
+    # Box after box in (entry, cluster) order, until the next box starts beyond the nearest hit.
+    ids = jnp.arange(n_clusters, dtype=jnp.int32)
+
+    def successor(e, c):
+        later = (entry > e) | ((entry == e) & (ids > c))
+        e_next = jnp.min(jnp.where(later, entry, jnp.inf))
+        c_next = jnp.min(jnp.where(later & (entry == e_next), ids, n_clusters))
+        return e_next, c_next
+
+    def more(state):
+        e, _, best_t, _ = state
+        return (e < jnp.inf) & (e <= best_t)
+
+    def visit_next(state):
+        e, c, best_t, best_i = state
+        best_t, best_i = visit(c, best_t, best_i)
+        return (*successor(e, c), best_t, best_i)
+
+    start = successor(jnp.asarray(-jnp.inf, dtype), jnp.int32(-1))
+    _, _, best_t, best_i = jax.lax.while_loop(more, visit_next, (*start, best_t, best_i))
+    return best_t, jnp.where(best_t < jnp.inf, best_i, 0).astype(jnp.int32)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class ClusteredSpheres:
+    """Spheres with their clusters: a :class:`~raytrace.hittable.Shape` that answers the same
+    as ``spheres`` (the hit, its normal and side), found through ``clusters``."""
+
+    spheres: Spheres
+    clusters: Clusters
+
+    def nearest(self, ray: Ray, interval: Interval, leaving, inside, naive: bool):
+        if naive:  # the book's test has no clusters: it is there to show float32's traps
+            return self.spheres.nearest(ray, interval, leaving, inside, naive)
+        return nearest(
+            self.clusters, self.spheres, ray, leaving, interval.t_min, inside=inside,
+            t_max=interval.t_max,
+        )  # fmt: skip
+
+    def surface(self, ray: Ray, t, p, index, leaving, interval: Interval, naive: bool):
+        return self.spheres.surface(ray, t, p, index, leaving, interval, naive)
+
+
+def accelerate(shape, rotation: np.ndarray, cast, *, naive: bool = False):
+    """The kernel's arrays for one shape kind (``shape``: float64 NumPy, in the camera frame
+    whose axes are the rows of ``rotation``): spheres enough for clusters to pay get them, every
+    other shape is only ``cast``. Static structure: a scene of a few spheres keeps the
+    brute-force test and its kernel, exactly as before."""
+    casted = jax.tree.map(cast, shape)
+    if naive or not isinstance(shape, Spheres) or not use_clusters(shape.radius.shape[0]):
+        return casted
+    dtype = jnp.result_type(casted.radius)
+    clusters = build(shape.center, shape.radius, np.asarray(rotation).T, dtype=dtype)
+    return ClusteredSpheres(casted, clusters)
+
+
+__all__ = [
+    "BIG",
+    "MIN_SPHERES",
+    "WIDTH",
+    "ClusteredSpheres",
+    "Clusters",
+    "accelerate",
+    "big_spheres",
+    "box_entry",
+    "build",
+    "nearest",
+    "use_clusters",
+]

@@ -1,0 +1,135 @@
+"""The clusters (``accel``): the same nearest hit and the same image as brute force, built only
+where they pay, and never a recompilation when the camera moves."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_render import _CompileCounter
+
+from raytrace import accel
+from raytrace.camera import get_ray
+from raytrace.hittable import Interval
+from raytrace.ray import Ray
+from raytrace.render import render_prepared
+from raytrace.sampling import random_unit_vector
+from raytrace.scene import builtin_scene
+from raytrace.scenes_gen import SCALING_GRIDS, scaling_scenes, wide_cover_scene
+from raytrace.sphere import Spheres
+from raytrace.world import prepare
+
+
+def _brute(world):
+    """The same world with the plain sphere arrays: the brute-force kernel."""
+    shapes = tuple(s.spheres if isinstance(s, accel.ClusteredSpheres) else s for s in world.shapes)
+    return dataclasses.replace(world, shapes=shapes)
+
+
+@pytest.fixture(scope="module")
+def cover():
+    """The book's cover scene, small, prepared: ``(scene, camera, world)``."""
+    scene = builtin_scene("final_cover").with_camera(image_width=32)
+    return (scene, *prepare(scene))
+
+
+def _nearest(world, rays, leaving):
+    def one(ray, lv):
+        rec = world.nearest(world.shapes, ray, Interval(), lv, None, world.naive)
+        return rec.t, rec.index, rec.normal
+
+    return jax.jit(jax.vmap(one))(rays, leaving)
+
+
+def _camera_and_bounce_rays(camera, world, key, n):
+    """``n`` camera rays and the ``n`` rays they scatter into (leaving the sphere they hit)."""
+    k_pixel, k_ray, k_dir = jax.random.split(key, 3)
+    pixel = jax.random.randint(k_pixel, (n,), 0, camera.image_width * camera.image_height)
+    cam = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
+        camera, jax.random.split(k_ray, n), pixel % camera.image_width, pixel // camera.image_width
+    )
+    t, index, normal = _nearest(_brute(world), cam, jnp.full(n, -1, jnp.int32))
+    hit = index >= 0
+    origin = jnp.where(hit[:, None], cam.origin + t[:, None] * cam.direction, cam.origin)
+    d = normal + jax.vmap(random_unit_vector)(jax.random.split(k_dir, n))
+    direction = jnp.where(hit[:, None], d, cam.direction)
+    rays = Ray(jnp.concatenate([cam.origin, origin]), jnp.concatenate([cam.direction, direction]))
+    return rays, jnp.concatenate([jnp.full(n, -1, jnp.int32), jnp.where(hit, index, -1)])
+
+
+def test_only_scenes_with_many_spheres_get_clusters(cover):
+    _, _, world = cover
+    assert isinstance(world.shapes[0], accel.ClusteredSpheres)
+    _, lesson = prepare(builtin_scene("lesson_camera"))  # 5 spheres: brute force, as before
+    assert isinstance(lesson.shapes[0], Spheres)
+    _, naive = prepare(builtin_scene("final_cover"), naive=True)  # the book's test has none
+    assert isinstance(naive.shapes[0], Spheres)
+
+
+def test_every_small_sphere_is_in_one_box_that_holds_it(cover):
+    _, _, world = cover
+    clusters, spheres = world.shapes[0].clusters, world.shapes[0].spheres
+    index = np.asarray(clusters.index)
+    n = spheres.radius.shape[0]
+    big = set(np.asarray(clusters.big).tolist())
+    assert big == {0}  # the ground, radius 1000, is tested by every ray
+    assert sorted(index[index >= 0].tolist()) == sorted(set(range(n)) - big)
+    # In the boxes' frame, each sphere lies inside its cluster's box.
+    axes = np.asarray(clusters.axes, np.float64)
+    center = np.asarray(spheres.center, np.float64)[np.maximum(index, 0)] @ axes.T
+    radius = np.asarray(spheres.radius, np.float64)[np.maximum(index, 0)]
+    cluster = np.arange(index.size) // clusters.width
+    lo, hi = np.asarray(clusters.lo).T[cluster], np.asarray(clusters.hi).T[cluster]
+    real = index >= 0
+    assert np.all((center - radius[:, None] >= lo)[real]) and np.all(
+        (center + radius[:, None] <= hi)[real]
+    )
+
+
+def test_the_same_nearest_hit_as_brute_force(cover, key):
+    _, camera, world = cover
+    rays, leaving = _camera_and_bounce_rays(camera, world, key, 2048)
+    t_b, i_b, n_b = map(np.asarray, _nearest(_brute(world), rays, leaving))
+    t_a, i_a, n_a = map(np.asarray, _nearest(world, rays, leaving))
+    assert 0.5 < np.mean(i_b >= 0) < 1.0  # both hits and misses are checked
+    np.testing.assert_array_equal(i_a, i_b)  # the same sphere, every time
+    # The same t, up to the rounding of the same float32 test compiled in another context: the
+    # roots' error is about eps times the distance to the centre (a few units here).
+    np.testing.assert_allclose(t_a[i_b >= 0], t_b[i_b >= 0], rtol=4e-7, atol=16 * 1.2e-7)
+    np.testing.assert_allclose(n_a, n_b, atol=1e-5)
+
+
+def test_the_same_image_as_brute_force(cover, key):
+    _, camera, world = cover
+    accelerated, _ = render_prepared(camera, world, key, 2, 8)
+    brute, _ = render_prepared(camera, _brute(world), key, 2, 8)
+    diff = np.abs(np.asarray(accelerated) - np.asarray(brute))
+    # Float rounding only: most pixels are bit for bit the same, none differs visibly.
+    assert np.mean(diff == 0) > 0.9
+    assert diff.max() < 0.02 and diff.mean() < 1e-4
+
+
+def test_the_camera_moves_without_recompiling(cover, key):
+    scene, camera, world = cover
+    render_prepared(camera, world, key, 1, 4)
+    moved = scene.with_camera(lookfrom=(11.0, 3.0, -4.0), vfov=30.0, focus_dist=8.0)
+    with _CompileCounter() as later:
+        image, _ = render_prepared(*prepare(moved), key, 1, 4)
+    assert later.count == 0
+    assert np.isfinite(np.asarray(image)).all()
+
+
+def test_the_sphere_count_axis_follows_the_book_rules():
+    scenes = scaling_scenes(SCALING_GRIDS[:2])
+    assert list(scenes) == [40, 487]  # the book's grid, 11, gives its own 487 spheres
+    book = builtin_scene("final_cover")
+    assert len(book.spheres) == 487
+    wide = wide_cover_scene(11, seed=3).camera
+    assert (wide.lookfrom, wide.vfov, wide.defocus_angle) == (
+        book.camera.lookfrom,
+        book.camera.vfov,
+        book.camera.defocus_angle,
+    )
+    with pytest.raises(ValueError, match="grid must be a whole number >= 1, got 0"):
+        wide_cover_scene(0)
