@@ -110,7 +110,7 @@ MISTAKES = [
     ("04-get-ray", "sample_square",
      [("jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5)", "jnp.array([0.1, -0.2])")],
      "key ignored"),
-    ("04-get-ray", "get_ray", [("minval=-0.5, maxval=0.5", "minval=0.0, maxval=1.0")],
+    ("04-get-ray", "get_ray", [("offset = sample_square(key)", "offset = jax.random.uniform(key, (2,))")],
      "jitter in [0, 1)"),
     ("04-get-ray", "get_ray", [("offset = sample_square(key)", "offset = jnp.zeros(2)")],
      "no jitter"),
@@ -181,6 +181,22 @@ def test_each_known_mistake_loses_points_and_gets_its_hint(exercise, name, edits
     assert result.points < result.max_points, result.feedback()
     assert mistake in result.mistakes, result.feedback()
     assert result.hints[result.mistakes.index(mistake)] in result.feedback()
+
+
+@pytest.mark.parametrize(
+    ("edits", "at_fault"),
+    [([("minval=-0.5, maxval=0.5", "minval=0.0, maxval=1.0")], "sample_square"),
+     ([("(i + offset[0]) * camera.pixel_delta_u", "(j + offset[0]) * camera.pixel_delta_u"),
+       ("(j + offset[1]) * camera.pixel_delta_v", "(i + offset[1]) * camera.pixel_delta_v")], "get_ray")],
+)  # fmt: skip
+def test_one_mistake_costs_one_question(edits, at_fault):
+    """A function that calls an earlier one is graded with a correct version of it."""
+    results = grade("04-get-ray", namespace("04-get-ray", edits))
+    for name, result in results.items():
+        if name == at_fault:
+            assert result.points < result.max_points, name
+        else:
+            assert result.points == result.max_points, result.feedback()
 
 
 def test_the_issue_s_named_mistakes_are_all_recognised():

@@ -80,20 +80,34 @@ class TimedOut(Exception):
 
 
 class Answer:
-    """The student's function ``name`` as the checks call it; ``runner`` does the running."""
+    """The student's function ``name`` as the checks call it; ``runner`` does the running.
 
-    def __init__(self, name: str, runner: Callable[[str, tuple, Any, int], Any]):
+    ``helpers`` names the student's other functions that this one calls (``camera_rays`` calls
+    ``get_ray``): while it runs, each is replaced by the exercise's own correct version, so a
+    mistake in a helper costs the helper's question only (see :func:`helper`).
+    """
+
+    def __init__(self, name: str, runner: Callable[..., Any], helpers: tuple[str, ...] = ()):
         self.name = name
+        self.helpers = tuple(helpers)
         self._runner = runner
 
     def __call__(self, *args):
-        return self._runner("call", args, None, 0)
+        return self._runner("call", args, None, 0, self.helpers)
 
     def over(self, axes, *args, limit: int = LOOP_LIMIT):
-        return self._runner("over", args, tuple(axes), limit)
+        return self._runner("over", args, tuple(axes), limit, self.helpers)
 
     def jit(self, *args):
-        return self._runner("jit", args, None, 0)
+        return self._runner("jit", args, None, 0, self.helpers)
+
+    def with_helpers(self, helpers: tuple[str, ...]) -> Answer:
+        """The same function, run with ``helpers`` replaced by correct versions."""
+        return Answer(self.name, self._runner, helpers)
+
+    def own_helpers(self) -> Answer:
+        """The same function, run with the student's own helpers."""
+        return Answer(self.name, self._runner, ())
 
     def __repr__(self) -> str:
         return f"<the student's {self.name}>"
@@ -138,11 +152,12 @@ def run_encoded(fn: Any, name: str, request: dict) -> dict:
         args = materialize(plain.decode(request["args"]))
         axes = request.get("axes")
         limit = min(int(request.get("limit") or LOOP_LIMIT), LOOP_LIMIT)
+        helpers = [str(h) for h in request.get("helpers") or ()]
     except (plain.PlainError, KeyError, TypeError, ValueError) as err:
         return {"error": {"type": "GraderError", "message": f"bad request: {err}"}}
     Delegated.calls.clear()
     try:
-        with tripwires():
+        with tripwires(), substituted(fn, helpers):
             value = execute(fn, request["op"], args, axes, limit)
         if Delegated.calls:
             return {"delegated": sorted(set(Delegated.calls))}
@@ -208,8 +223,9 @@ def local(fn: Any, name: str) -> Answer:
     """``fn``, run in this process, as the checks see it (the notebook's check cells)."""
     import json
 
-    def runner(op, args, axes, limit):
-        request = {"op": op, "args": plain.encode(args), "axes": axes, "limit": limit}
+    def runner(op, args, axes, limit, helpers=()):
+        request = {"op": op, "args": plain.encode(args), "axes": axes, "limit": limit,
+                   "helpers": list(helpers)}  # fmt: skip
         reply = run_encoded(fn, name, json.loads(json.dumps(request)))
         return reply_value(json.loads(json.dumps(reply)))
 
@@ -249,7 +265,71 @@ def _tripwire(*args, **kwargs):
     # Runs with the *library module's* globals (only its __code__ is swapped in): builtins only.
     code = __import__("sys")._getframe().f_code
     module = __import__("raytrace.grading.answer", fromlist=["Delegated"])
-    raise module.Delegated(code.co_name, code.co_filename)
+    return module._tripped(code.co_filename, code.co_name, args, kwargs)
+
+
+_ORIGINALS: dict[tuple[str, str], types.FunctionType] = {}  # the real code of each tripwire
+_EXEMPT = [0]  # > 0 while the exercise's own correct helper runs: the library may be called
+
+
+def _tripped(filename: str, name: str, args, kwargs):
+    if _EXEMPT[0] > 0:
+        return _ORIGINALS[(filename, name)](*args, **kwargs)
+    raise Delegated(name, filename)
+
+
+def _copy(fn: types.FunctionType) -> types.FunctionType:
+    """``fn`` as a new function object with its code of now (tripwires later swap the original's)."""
+    new = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
+                             fn.__closure__)  # fmt: skip
+    new.__kwdefaults__ = fn.__kwdefaults__
+    new.__dict__.update(fn.__dict__)
+    return new
+
+
+def helper(name: str) -> Callable:
+    """The exercise's own correct version of the student's function ``name``, free to use the
+    library while it runs (it stands in for the student's helper; it is not their answer)."""
+    from .registry import question
+
+    reference = question(name).reference
+    if reference is None:
+        raise KeyError(f"question {name!r} has no reference to stand in for it")
+
+    def stand_in(*args, **kwargs):
+        _EXEMPT[0] += 1
+        try:
+            return _ORIGINALS.get(_key(reference), reference)(*args, **kwargs)
+        finally:
+            _EXEMPT[0] -= 1
+
+    return stand_in
+
+
+def _key(fn) -> tuple[str, str]:
+    return (fn.__code__.co_filename, fn.__name__)
+
+
+@contextlib.contextmanager
+def substituted(fn: Callable, names: list[str]) -> Iterator[None]:
+    """The student's helpers ``names`` replaced, where ``fn`` looks them up (its module's
+    globals: a notebook's namespace), by the exercise's own correct versions."""
+    scope = getattr(fn, "__globals__", None)
+    if not names or not isinstance(scope, dict):
+        yield
+        return
+    missing = object()
+    saved = {name: scope.get(name, missing) for name in names}
+    try:
+        for name in names:
+            scope[name] = helper(name)
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is missing:
+                scope.pop(name, None)
+            else:
+                scope[name] = value
 
 
 def _module_of(filename: str) -> str | None:
@@ -284,6 +364,7 @@ def install_tripwires() -> dict:
         if fn in saved or fn.__code__.co_freevars:
             continue
         saved[fn] = fn.__code__
+        _ORIGINALS.setdefault((fn.__code__.co_filename, fn.__name__), _copy(fn))
         fn.__code__ = _tripwire.__code__.replace(
             co_name=fn.__name__, co_filename=fn.__code__.co_filename
         )

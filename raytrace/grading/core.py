@@ -61,6 +61,10 @@ class Question:
     title: str
     checks: tuple[Check, ...]
     mistakes: tuple[Mistake, ...] = ()
+    # The exercise's own correct version of the function (stands in for it where a later
+    # question's function calls it), and the earlier questions' functions this one calls.
+    reference: Callable | None = None
+    helpers: tuple[str, ...] = ()
 
     @property
     def max_points(self) -> int:
@@ -257,6 +261,7 @@ def run_question(
         return _not_run(question, _missing_note(question, answer))
     if not isinstance(answer, Answer):
         answer = local(answer, question.name)
+    answer = answer.with_helpers(question.helpers)
     memo_token, seed_token = _memo.set({}), _seed.set(seed)
     try:
         with jax.debug_key_reuse(False):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -441,4 +443,19 @@ QUESTIONS = (
             ),
         ),
     ),
+)
+
+
+def reference_square(key):
+    """The book's ``sample_square``: uniform in ``[-0.5, 0.5)²``."""
+    return jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5)
+
+
+# Each question is graded with correct versions of the earlier functions it calls, so one
+# mistake costs one question: get_ray with a correct sample_square, camera_rays with a
+# correct get_ray.
+QUESTIONS = (
+    dataclasses.replace(QUESTIONS[0], reference=reference_square),
+    dataclasses.replace(QUESTIONS[1], reference=rtcamera.get_ray, helpers=("sample_square",)),
+    dataclasses.replace(QUESTIONS[2], helpers=("get_ray",)),
 )

@@ -153,14 +153,15 @@ class Session:
             if isinstance(message, dict) and want(message):
                 return message
 
-    def request(self, name: str, op: str, args: tuple, axes, limit: int) -> dict:
+    def request(self, name: str, op: str, args: tuple, axes, limit: int, helpers=()) -> dict:
         if self.lost:
             return {"error": {"type": "TimedOut", "message": self.lost}}
         self.next_id += 1
         ident = self.next_id
         seconds = self.options.timeout
         message = {"id": ident, "op": op, "name": name, "args": plain.encode(args),
-                   "axes": axes, "limit": limit, "seconds": seconds}  # fmt: skip
+                   "axes": axes, "limit": limit, "seconds": seconds,
+                   "helpers": list(helpers)}  # fmt: skip
         try:
             self.proc.stdin.write((json.dumps(message) + "\n").encode())
             self.proc.stdin.flush()
@@ -173,8 +174,8 @@ class Session:
         return got.get("reply")
 
     def answer(self, name: str) -> answer.Answer:
-        def runner(op, args, axes, limit):
-            return answer.reply_value(self.request(name, op, args, axes, limit))
+        def runner(op, args, axes, limit, helpers=()):
+            return answer.reply_value(self.request(name, op, args, axes, limit, helpers))
 
         return answer.Answer(name, runner)
 
