@@ -311,3 +311,61 @@ def test_gradescope_mode_grades_the_one_submission_and_writes_results_json(tmp_p
     (source / "second.ipynb").unlink()
     sub = batch.grade_gradescope(source, results, options("never-starts", exercise="01"))
     assert sub.status == "error" and not results.exists()  # an autograder failure, not a 0
+
+
+# --- the sandbox itself -------------------------------------------------------------------------
+
+PROBE = """
+import json, os, socket, sys
+seen = {"checkout": os.path.exists(sys.argv[1]), "class": os.path.exists(sys.argv[2]),
+        "pids": len([p for p in os.listdir("/proc") if p.isdigit()]),
+        "notebook": open("/grader/submission.ipynb").read()}
+for name, path in (("package", sys.argv[3]), ("tmp", "/tmp/x")):
+    try:
+        open(path, "w").write("x")
+        seen[name] = "written"
+    except OSError:
+        seen[name] = "read-only"
+try:
+    socket.create_connection(("1.1.1.1", 53), timeout=2)
+    seen["network"] = True
+except OSError:
+    seen["network"] = False
+print(json.dumps(seen))
+"""
+
+
+@pytest.mark.parametrize("kind", ["bwrap", "unshare"])
+def test_the_sandbox_sees_only_what_it_needs(tmp_path, kind):
+    import subprocess
+
+    from raytrace.grading import sandbox
+
+    if kind == "bwrap" and sandbox.available()[0] != "bwrap":
+        pytest.fail(f"no working bwrap here: {sandbox.available()[1]}")
+    notebook = tmp_path / "class" / "submission.ipynb"
+    notebook.parent.mkdir()
+    notebook.write_text('{"cells": []}')
+    package = Path(rt.__file__).parent
+    argv = [sys.executable, "-c", PROBE, str(ROOT / "exercises" / "source"), str(notebook.parent),
+            str(package / "zz-written-by-a-notebook")]  # fmt: skip
+    out = subprocess.run(sandbox.command(argv, notebook, kind), capture_output=True, text=True,
+                         timeout=60, check=True)  # fmt: skip
+    seen = json.loads(out.stdout)
+    assert seen == {"checkout": False, "class": False, "pids": seen["pids"],
+                    "notebook": '{"cells": []}', "package": "read-only", "tmp": "written",
+                    "network": False}  # fmt: skip
+    assert seen["pids"] <= 3  # its own PID namespace: the grader and the rest are not there
+    assert not (package / "zz-written-by-a-notebook").exists()
+
+
+def test_grade_refuses_without_a_sandbox_unless_told(tmp_path, monkeypatch, capsys):
+    from raytrace import cli
+    from raytrace.grading import sandbox
+
+    monkeypatch.setattr(sandbox, "available", lambda: (None, "no sandbox on testos"))
+    (tmp_path / "hw.ipynb").write_bytes(student_notebook())
+    code = cli.main(["grade", str(tmp_path / "hw.ipynb"), "--out", str(tmp_path / "g")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "no sandbox on testos" in err[0]
+    assert "--no-sandbox" in err[0] and not (tmp_path / "g").exists()
