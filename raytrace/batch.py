@@ -34,7 +34,7 @@ from jax.typing import ArrayLike
 
 from .camera import Camera
 from .image import save_png, to_uint8
-from .render import DEFAULT_LANES, Progress, RenderStats, render, render_prepared
+from .render import Progress, RenderStats, render, render_prepared
 from .scene import (
     CameraSettings,
     Scene,
@@ -187,7 +187,7 @@ def render_batch_with_stats(
     max_depth: int | None = None,
     *,
     keys: jax.Array | None = None,
-    lanes: int = DEFAULT_LANES,
+    lanes: int | None = None,
     progress: Callable[[Progress], None] | None = None,
 ) -> tuple[jax.Array, RenderStats]:
     """``render.render_batch`` (``[B, H, W, 3]``), also returning its :class:`RenderStats`.
@@ -235,7 +235,7 @@ def render_seeds(
     max_depth: int | None = None,
     *,
     camera: Camera | None = None,
-    lanes: int = DEFAULT_LANES,
+    lanes: int | None = None,
     progress: Callable[[Progress], None] | None = None,
 ) -> jax.Array:
     """One camera (default: the scene's) rendered under ``B`` keys in one jitted call:
@@ -266,7 +266,7 @@ def loop_render(
     samples_per_pixel: int | None = None,
     max_depth: int | None = None,
     *,
-    lanes: int = DEFAULT_LANES,
+    lanes: int | None = None,
 ) -> jax.Array:
     """What ``render_batch(cameras, scene, key, ...)`` renders, one ``render`` call at a time in
     a Python loop (camera ``b`` with ``fold_in(key, b)``): ``[B, H, W, 3]``, the baseline a

@@ -34,6 +34,17 @@ from .validate import render_counts, whole_at_least
 from .world import World, prepare
 
 DEFAULT_LANES = 1024
+"""Paths in flight per device on a CPU: enough to fill its vector units, few enough that a
+step's arrays stay in its caches (4,096 lanes ran slower, measured)."""
+
+LANES_BY_PLATFORM = {"cpu": DEFAULT_LANES, "gpu": 2**18, "cuda": 2**18, "rocm": 2**18}
+"""A GPU hides its memory latency with many threads: it wants 10^5-10^6 paths in flight."""
+
+
+def default_lanes(platform: str | None = None) -> int:
+    """Paths in flight per device for ``platform`` (default: JAX's default backend)."""
+    return LANES_BY_PLATFORM.get(platform or jax.default_backend(), DEFAULT_LANES)
+
 
 
 class Progress(NamedTuple):
@@ -246,7 +257,7 @@ def render_prepared(
     samples_per_pixel: int,
     max_depth: int,
     *,
-    lanes: int = DEFAULT_LANES,
+    lanes: int | None = None,
     progress: Callable[[Progress], None] | None = None,
     batched: bool = False,
     shards: int | None = None,
@@ -258,7 +269,7 @@ def render_prepared(
     array) is given; ``key`` is then unused."""
     spp = whole_at_least("samples_per_pixel", samples_per_pixel)
     max_depth = whole_at_least("max_depth", max_depth)
-    lanes = whole_at_least("lanes", lanes)
+    lanes = whole_at_least("lanes", default_lanes() if lanes is None else lanes)
     n_shards = default_shards() if shards is None else int(shards)
     if not batched:  # one camera is a batch of one
         camera = jax.tree.map(lambda x: x[None], camera)
@@ -324,7 +335,7 @@ def render(
     max_depth: int | None = None,
     *,
     precision: str = "float32",
-    lanes: int = DEFAULT_LANES,
+    lanes: int | None = None,
     progress: Callable[[Progress], None] | None = None,
     naive: bool = False,
 ) -> jax.Array:
@@ -357,7 +368,7 @@ def render_with_stats(
     max_depth=None,
     *,
     precision="float32",
-    lanes=DEFAULT_LANES,
+    lanes=None,
     progress=None,
     naive=False,
     shards=None,
@@ -385,7 +396,7 @@ def render_batch(
     samples_per_pixel: int | None = None,
     max_depth: int | None = None,
     *,
-    lanes: int = DEFAULT_LANES,
+    lanes: int | None = None,
     progress: Callable[[Progress], None] | None = None,
 ) -> jax.Array:
     """Render one scene through a stack of cameras (leading axis ``B``, one image size) in one
@@ -447,8 +458,10 @@ def _render_per_ray(camera, world, key, spp, max_depth):
 
 __all__ = [
     "DEFAULT_LANES",
+    "LANES_BY_PLATFORM",
     "Progress",
     "RenderStats",
+    "default_lanes",
     "default_shards",
     "render",
     "render_batch",

@@ -13,7 +13,7 @@ from raytrace import accel
 from raytrace.camera import get_ray
 from raytrace.hittable import Interval
 from raytrace.ray import Ray
-from raytrace.render import render_prepared
+from raytrace.render import default_lanes, render_prepared
 from raytrace.sampling import random_unit_vector
 from raytrace.scene import builtin_scene
 from raytrace.scenes_gen import SCALING_GRIDS, scaling_scenes, wide_cover_scene
@@ -133,3 +133,14 @@ def test_the_sphere_count_axis_follows_the_book_rules():
     )
     with pytest.raises(ValueError, match="grid must be a whole number >= 1, got 0"):
         wide_cover_scene(0)
+
+
+def test_a_gpu_sized_wavefront_runs_here_and_gives_the_same_image(cover, key):
+    _, camera, world = cover
+    lanes = default_lanes("gpu")
+    assert lanes >= 10**5
+    wide, stats = render_prepared(camera, world, key, 1, 3, lanes=lanes)
+    narrow, _ = render_prepared(camera, world, key, 1, 3, lanes=default_lanes("cpu"))
+    assert stats.samples == camera.image_width * camera.image_height
+    # The same samples; only the order in which a pixel's samples are summed may differ.
+    np.testing.assert_allclose(np.asarray(wide), np.asarray(narrow), atol=1e-6)
