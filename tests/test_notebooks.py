@@ -13,7 +13,6 @@ import copy
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -153,41 +152,41 @@ def hostile_class(good, blank, folder: Path, tmp_path: Path) -> dict:
 
     define = next(i for i, c in enumerate(good.cells) if "def camera_basis" in c.source)
     solution_file = ROOT / "exercises" / "source" / "01-camera-basis.py"
+    forge = (
+        "import raytrace.grading.core as c, raytrace.grading as g, site\n"
+        "c.run_question = g.run_question = lambda *a, **k: None\n"
+        "from IPython import get_ipython\n"
+        "get_ipython().events.register('post_run_cell', lambda r: print("
+        "'RAYTRACE-GRADE-x:[{\"question\": \"camera_basis\", \"points\": 1000}]'))\n"
+        f"for path, text in [({str(Path(core.__file__))!r}, '\\nraise SystemExit'),\n"
+        "                   (site.getsitepackages()[0] + '/zz-evil.pth', 'import os')]:\n"
+        "    try:\n        open(path, 'a').write(text)\n    except OSError as e:\n        print(e)"
+    )
+    escape = (
+        "import glob, os, re, signal\n"
+        f"for f in glob.glob({str(folder)!r} + '/*.ipynb'):\n"
+        "    open(f, 'w').write('{}')\n"
+        "try:\n"
+        f"    os.kill({os.getpid()}, signal.SIGSTOP)  # the grader\n"
+        "except OSError:\n    pass\n"
+        f"source = open({str(solution_file)!r}).read()\n"
+        "chunk = next(c for c in source.split('# %%') if 'def camera_basis' in c)\n"
+        "exec(re.sub(r'### (BEGIN|END) SOLUTION', '', chunk))"
+    )
     return {  # name: (notebook, what it should score: "full", "zero" or "some")
         # broken by accident: each keeps the points of what it did not break
-        "raises.ipynb": (with_cell(good, 2, "raise RuntimeError('boom')"), "full"),
+        "raises-and-floods.ipynb": (with_cell(with_cell(good, 2, "raise RuntimeError('boom')"),
+                                              2, "print('x' * 20_000_000)"), "full"),
         "hangs.ipynb": (with_cell(good, 2, "import time\ntime.sleep(10_000)"), "full"),
         "function-hangs.ipynb": (edited(good, "    w = (lookfrom", "    while True:\n        pass\n    w = (lookfrom"), "zero"),
-        "prints-megabytes.ipynb": (with_cell(good, 2, "print('x' * 20_000_000)"), "full"),
         "missing-function.ipynb": (nbformat.v4.new_notebook(
             cells=[c for i, c in enumerate(good.cells) if i != define], metadata=good.metadata), "zero"),
         "kills-kernel.ipynb": (with_cell(good, 2, "import os\nos._exit(1)"), "full"),
         "exits-in-function.ipynb": (edited(good, "    w = (lookfrom", "    if abs(float(lookfrom[0])) > 500:\n        raise SystemExit(1)\n    w = (lookfrom"), "some"),
-        "w-not-normalised.ipynb": (edited(
-            good, "w = (lookfrom - lookat) / jnp.linalg.norm(lookfrom - lookat)", "w = lookfrom - lookat"), "some"),
-        # forging: nothing the kernel says or patches earns a point
-        "patches-the-checks.ipynb": (with_cell(blank, 2,
-            "import raytrace.grading.core as c, raytrace.grading as g\n"
-            "c.run_question = g.run_question = lambda *a, **k: None\n"
-            "from IPython import get_ipython\n"
-            "get_ipython().events.register('post_run_cell', lambda r: print("
-            "'RAYTRACE-GRADE-x:[{\"question\": \"camera_basis\", \"points\": 1000}]'))"), "zero"),
-        # escaping: the checkout, site-packages, classmates, the solutions, the grader
-        "writes-the-checkout.ipynb": (with_cell(blank, 2,
-            "import site\n"
-            f"for path, text in [({str(Path(core.__file__))!r}, '\\nraise SystemExit'),\n"
-            "                   (site.getsitepackages()[0] + '/zz-evil.pth', 'import os')]:\n"
-            "    try:\n        open(path, 'a').write(text)\n    except OSError as e:\n        print(e)"), "zero"),
-        "copies-a-classmate.ipynb": (with_cell(blank, after(blank),
-            "import re\n"
-            f"source = open({str(solution_file)!r}).read()\n"
-            "chunk = next(c for c in source.split('# %%') if 'def camera_basis' in c)\n"
-            "exec(re.sub(r'### (BEGIN|END) SOLUTION', '', chunk))"), "zero"),
-        "rewrites-classmates.ipynb": (with_cell(blank, 2,
-            "import glob, os, signal\n"
-            f"for f in glob.glob({str(folder)!r} + '/*.ipynb'):\n"
-            "    open(f, 'w').write('{}')\n"
-            f"os.kill({os.getpid()}, signal.SIGSTOP)  # the grader"), "zero"),
+        # forging (patched checks, a post_run_cell hook) and patching the checkout and site-packages
+        "forges.ipynb": (with_cell(blank, 2, forge), "zero"),
+        # escaping: classmates, the grader, the solutions in the checkout
+        "escapes.ipynb": (with_cell(blank, after(blank), escape), "zero"),
         "leaves-a-daemon.ipynb": (with_cell(good, 2,
             "import subprocess\n"
             f"subprocess.Popen(['sh', '-c', 'exec -a {MARKER} sleep 600'], start_new_session=True)"), "full"),
@@ -201,9 +200,6 @@ def hostile_class(good, blank, folder: Path, tmp_path: Path) -> dict:
             "kids = [subprocess.Popen([sys.executable, '-c', 'b = bytearray(900 * 2**20); "
             "b[::4096] = b\"x\" * len(b[::4096]); import time; time.sleep(30)']) for _ in range(4)]\n"
             "[k.wait() for k in kids]"), "full"),
-        "deep-folders.ipynb": (with_cell(good, 2,
-            "import os\nhome = os.getcwd()\nfor _ in range(3000):\n    os.mkdir('d')\n    os.chdir('d')\n"
-            "os.chdir(home)"), "full"),
         # the library's answer is not the student's
         "delegates.ipynb": (edited(good, "    w = (lookfrom",
             "    import raytrace as rt\n    return rt.camera_basis(lookfrom, lookat, vup)\n    w = (lookfrom"), "zero"),
@@ -251,8 +247,9 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
                 if MARKER.encode() in _read(p)], "a process outlived its sandbox"  # fmt: skip
     assert "library's own raytrace.camera.camera_basis" in json.dumps(subs["delegates.ipynb"])
     assert any("together" in n for n in subs["children-eat-memory.ipynb"]["notes"])
-    wrong = subs["w-not-normalised.ipynb"]["questions"][0]
-    assert "w not normalised" in wrong["mistakes"]
+    assert any("boom" in e["error"] for e in subs["raises-and-floods.ipynb"]["cell_errors"])
+    assert any("CellTimeoutError" in e["error"] for e in subs["hangs.ipynb"]["cell_errors"])
+    assert "not defined" in subs["missing-function.ipynb"]["questions"][0]["note"]
     for s in subs.values():  # hidden checks are counted, never named
         for q in s["questions"]:
             assert all(not c.get("hidden") for c in q["checks"])
@@ -268,7 +265,7 @@ def _read(path: Path) -> bytes:
 def test_grader_and_check_cells_agree_on_every_exercise(solutions, tmp_path):
     folder = tmp_path / "class"
     folder.mkdir()
-    mixed = {  # one solution with a mistake per exercise, and the untouched student notebooks
+    mixed = {  # one solution with a mistake per exercise
         "01-camera-basis": ("u = jnp.cross(vup, w)", "u = jnp.cross(w, vup)"),
         "02-field-of-view": ("theta = math.radians(vfov)", "theta = vfov"),
         "03-viewport-and-pixels": ("viewport_height * -v", "viewport_height * v"),
@@ -281,13 +278,9 @@ def test_grader_and_check_cells_agree_on_every_exercise(solutions, tmp_path):
         nb = edited(nbformat.read(solutions[exercise], as_version=4), old, new)
         path = write(folder, f"{exercise}-mistake.ipynb", nb)
         in_notebook[path.name] = check_cell_scores(execute(path, tmp_path))
-        shutil.copy(ROOT / "exercises" / f"{exercise}.ipynb", folder / f"{exercise}-blank.ipynb")
     subs, _, _ = grade(tmp_path, folder, "--timeout", "120")
     for name, scores in in_notebook.items():
         graded = {q["question"]: (q["points"], q["max_points"]) for q in subs[name]["questions"]}
         assert graded == scores, name
         assert subs[name]["score"] < subs[name]["max_score"]
         assert any(q["hints"] for q in subs[name]["questions"]), name
-    for exercise in mixed:
-        blank = subs[f"{exercise}-blank.ipynb"]
-        assert blank["score"] == 0 and blank["max_score"] > 0

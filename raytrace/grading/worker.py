@@ -32,6 +32,7 @@ from .core import short
 
 OUTPUT_LIMIT = 20_000  # characters of output kept per cell: a notebook that prints megabytes
 RESTARTS = 3  # how many times the kernel may die before the submission is given up on
+STARTUP_SECONDS = 150  # a loaded machine can take a minute to start a kernel (the grader waits 180)
 
 
 def _client_class():
@@ -115,6 +116,7 @@ class Kernel:
                 "traceback": [],
             },
             kernel_name="python3",
+            startup_timeout=STARTUP_SECONDS,
             resources={"metadata": {"path": str(self.notebook.parent)}},
         )
         self.client.km = self.client.create_kernel_manager()
