@@ -39,12 +39,6 @@ def best_of(fn, *args, repeats=15):
     return best
 
 
-def brute_world(world):
-    """The same world with every shape's plain (brute-force) arrays."""
-    shapes = tuple(s.spheres if isinstance(s, accel.ClusteredSpheres) else s for s in world.shapes)
-    return dataclasses.replace(world, shapes=shapes)
-
-
 def profile(world, camera, lanes, spp=4, depth=50, warm_steps=6):
     camera = jax.tree.map(lambda x: x[None], camera)
     key = jax.random.key(1)
@@ -113,7 +107,7 @@ def main(argv=None):
         rot = np.stack([wc.u, wc.v, wc.w])
         c = accel.accelerate(s64, rot, lambda x: jnp.asarray(x, jnp.float32))
         world = dataclasses.replace(world, shapes=(c,))
-    worlds = {"brute force": brute_world(world), "clusters": world}
+    worlds = {"brute force": accel.without_clusters(world), "clusters": world}
     results = {name: profile(w, camera, args.lanes) for name, w in worlds.items()}
     n = len(scene.spheres)
     print(f"{n} spheres, {args.lanes} lanes, device {jax.devices()[0].device_kind}; ns per lane")

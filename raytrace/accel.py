@@ -237,6 +237,13 @@ class ClusteredSpheres:
         return self.spheres.surface(ray, t, p, index, leaving, interval, naive)
 
 
+def without_clusters(world):
+    """``world`` with every clustered shape back to its plain arrays: the brute-force kernel
+    (to compare with, or to measure against)."""
+    shapes = tuple(s.spheres if isinstance(s, ClusteredSpheres) else s for s in world.shapes)
+    return dataclasses.replace(world, shapes=shapes)
+
+
 def accelerate(shape, rotation: np.ndarray, cast, *, naive: bool = False):
     """The kernel's arrays for one shape kind (``shape``: float64 NumPy, in the camera frame
     whose axes are the rows of ``rotation``): spheres enough for clusters to pay get them, every
@@ -262,4 +269,5 @@ __all__ = [
     "build",
     "nearest",
     "use_clusters",
+    "without_clusters",
 ]

@@ -264,6 +264,17 @@ def _add_bench_parser(commands) -> _Parser:
     size.add_argument("--quick", action="store_true", help="fewer samples: within 5 minutes")
     size.add_argument("--smoke", action="store_true", help="tiny images: a check that it runs")
     bench.add_argument("--out", metavar="DIR", default="bench", help="output folder (bench)")
+    bench.add_argument(
+        "--scaling",
+        action="store_true",
+        help="instead: time against sphere count, 40 to 8,100 spheres, brute force beside the "
+        "clusters (DIR/scaling.json, .md, .png)",
+    )
+    bench.add_argument(
+        "--device",
+        action="store_true",
+        help="instead: rays/s of the cover and the 8,100-sphere scene on the device JAX sees",
+    )
     bench.set_defaults(func=_bench)
     return bench
 
@@ -662,6 +673,20 @@ def _bench(args: argparse.Namespace) -> int:
         raise UsageError(f"--out: {str(out)!r} is not a folder")
     if not out.parent.is_dir():
         raise UsageError(f"--out: folder {str(out.parent)!r} does not exist")
+    if args.scaling and args.device:
+        raise UsageError("--scaling and --device: choose one")
+    if args.device or args.scaling:
+        from . import bench_scaling as scaling
+
+        if args.device:
+            sys.stdout.write(scaling.device_report(width=48 if args.smoke else 400))
+            return 0
+        config = scaling.SMOKE if args.smoke else scaling.QUICK if args.quick else scaling.FULL
+        result = scaling.run(config)
+        paths = scaling.write(result, out)
+        sys.stdout.write(scaling.markdown(result))
+        print(f"wrote {', '.join(str(p) for p in paths)}")
+        return 0
     config = bench.SMOKE if args.smoke else bench.QUICK if args.quick else bench.FULL
     result = bench.run(config)
     paths = bench.write(result, out)

@@ -1,15 +1,13 @@
 """The clusters (``accel``): the same nearest hit and the same image as brute force, built only
 where they pay, and never a recompilation when the camera moves."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from test_render import _CompileCounter
 
-from raytrace import accel
+from raytrace import accel, bench_scaling
 from raytrace.camera import get_ray
 from raytrace.hittable import Interval
 from raytrace.ray import Ray
@@ -19,12 +17,6 @@ from raytrace.scene import builtin_scene
 from raytrace.scenes_gen import SCALING_GRIDS, scaling_scenes, wide_cover_scene
 from raytrace.sphere import Spheres
 from raytrace.world import prepare
-
-
-def _brute(world):
-    """The same world with the plain sphere arrays: the brute-force kernel."""
-    shapes = tuple(s.spheres if isinstance(s, accel.ClusteredSpheres) else s for s in world.shapes)
-    return dataclasses.replace(world, shapes=shapes)
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +41,7 @@ def _camera_and_bounce_rays(camera, world, key, n):
     cam = jax.vmap(get_ray, in_axes=(None, 0, 0, 0))(
         camera, jax.random.split(k_ray, n), pixel % camera.image_width, pixel // camera.image_width
     )
-    t, index, normal = _nearest(_brute(world), cam, jnp.full(n, -1, jnp.int32))
+    t, index, normal = _nearest(accel.without_clusters(world), cam, jnp.full(n, -1, jnp.int32))
     hit = index >= 0
     origin = jnp.where(hit[:, None], cam.origin + t[:, None] * cam.direction, cam.origin)
     d = normal + jax.vmap(random_unit_vector)(jax.random.split(k_dir, n))
@@ -90,7 +82,7 @@ def test_every_small_sphere_is_in_one_box_that_holds_it(cover):
 def test_the_same_nearest_hit_as_brute_force(cover, key):
     _, camera, world = cover
     rays, leaving = _camera_and_bounce_rays(camera, world, key, 2048)
-    t_b, i_b, n_b = map(np.asarray, _nearest(_brute(world), rays, leaving))
+    t_b, i_b, n_b = map(np.asarray, _nearest(accel.without_clusters(world), rays, leaving))
     t_a, i_a, n_a = map(np.asarray, _nearest(world, rays, leaving))
     assert 0.5 < np.mean(i_b >= 0) < 1.0  # both hits and misses are checked
     np.testing.assert_array_equal(i_a, i_b)  # the same sphere, every time
@@ -103,7 +95,7 @@ def test_the_same_nearest_hit_as_brute_force(cover, key):
 def test_the_same_image_as_brute_force(cover, key):
     _, camera, world = cover
     accelerated, _ = render_prepared(camera, world, key, 2, 8)
-    brute, _ = render_prepared(camera, _brute(world), key, 2, 8)
+    brute, _ = render_prepared(camera, accel.without_clusters(world), key, 2, 8)
     diff = np.abs(np.asarray(accelerated) - np.asarray(brute))
     # Float rounding only: most pixels are bit for bit the same, none differs visibly.
     assert np.mean(diff == 0) > 0.9
@@ -144,3 +136,16 @@ def test_a_gpu_sized_wavefront_runs_here_and_gives_the_same_image(cover, key):
     assert stats.samples == camera.image_width * camera.image_height
     # The same samples; only the order in which a pixel's samples are summed may differ.
     np.testing.assert_allclose(np.asarray(wide), np.asarray(narrow), atol=1e-6)
+
+
+def test_the_sphere_count_benchmark_puts_brute_force_beside_the_clusters(tmp_path):
+    config = bench_scaling.ScalingConfig(grids=(3, 11), width=16, spp=1, max_depth=3, repeats=1)
+    result = bench_scaling.run(config)
+    variants = [(r["spheres"], r["variant"]) for r in result["rows"]]
+    # 40 spheres keep brute force alone: the clusters exist only where they pay.
+    assert variants == [(40, "brute force"), (487, "brute force"), (487, "clusters")]
+    assert all(r["rays"] > 0 and r["rays_per_second"] > 0 for r in result["rows"])
+    assert list(result["ratios"]) == ["487 spheres: clusters / brute force rays/s"]
+    paths = bench_scaling.write(result, tmp_path)
+    assert [p.name for p in paths] == ["scaling.json", "scaling.md", "scaling.png"]
+    assert "| 487 | clusters |" in paths[1].read_text()
