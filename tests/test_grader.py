@@ -317,7 +317,9 @@ def test_gradescope_mode_grades_the_one_submission_and_writes_results_json(tmp_p
 
 PROBE = """
 import json, os, socket, sys
+import raytrace
 seen = {"checkout": os.path.exists(sys.argv[1]), "class": os.path.exists(sys.argv[2]),
+        "raytrace": raytrace.__file__,
         "pids": len([p for p in os.listdir("/proc") if p.isdigit()]),
         "notebook": open("/grader/submission.ipynb").read()}
 for name, path in (("package", sys.argv[3]), ("tmp", "/tmp/x")):
@@ -347,12 +349,14 @@ def test_the_sandbox_sees_only_what_it_needs(tmp_path, kind):
     notebook.parent.mkdir()
     notebook.write_text('{"cells": []}')
     package = Path(rt.__file__).parent
+    inside = f"{sandbox.PACKAGE_HOME}/raytrace"
     argv = [sys.executable, "-c", PROBE, str(ROOT / "exercises" / "source"), str(notebook.parent),
-            str(package / "zz-written-by-a-notebook")]  # fmt: skip
+            f"{inside}/zz-written-by-a-notebook"]  # fmt: skip
     out = subprocess.run(sandbox.command(argv, notebook, kind), capture_output=True, text=True,
                          timeout=60, check=True)  # fmt: skip
     seen = json.loads(out.stdout)
-    assert seen == {"checkout": False, "class": False, "pids": seen["pids"],
+    assert seen == {"checkout": False, "class": False, "raytrace": f"{inside}/__init__.py",
+                    "pids": seen["pids"],
                     "notebook": '{"cells": []}', "package": "read-only", "tmp": "written",
                     "network": False}  # fmt: skip
     assert seen["pids"] <= 3  # its own PID namespace: the grader and the rest are not there

@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 TMP_MB = 512  # the sandbox's private /tmp
+PACKAGE_HOME = "/opt/raytrace-grader"  # where the grader's own raytrace is seen inside
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,10 +85,8 @@ def available() -> tuple[str | None, str]:
 
 def _readonly_paths() -> list[Path]:
     """What a worker needs to read: the system, Python, the venv and the raytrace package."""
-    import raytrace
-
     paths = [Path(p) for p in ("/usr", "/etc", "/opt/conda") if Path(p).exists()]
-    paths += [Path(sys.base_prefix), Path(sys.prefix), Path(raytrace.__file__).resolve().parent]
+    paths += [Path(sys.base_prefix), Path(sys.prefix)]
     for entry in sys.path:  # site-packages and .pth additions outside the prefixes
         p = Path(entry or ".").resolve()
         if p.is_dir() and p.name in ("site-packages", "dist-packages"):
@@ -107,6 +106,7 @@ def _bwrap_args(notebook: Path, home: Path) -> list[str]:
             args += ["--ro-bind", str(p), str(p)]
     for p in _readonly_paths():
         args += ["--ro-bind", str(p), str(p)]
+    args += ["--ro-bind", str(_package()), f"{PACKAGE_HOME}/raytrace"]
     args += ["--proc", "/proc", "--dev", "/dev"]
     args += ["--size", str(TMP_MB * 2**20), "--tmpfs", "/tmp"]
     if notebook != Path("/"):
@@ -117,8 +117,17 @@ def _bwrap_args(notebook: Path, home: Path) -> list[str]:
     return args
 
 
+def _package() -> Path:
+    import raytrace
+
+    return Path(raytrace.__file__).resolve().parent
+
+
 def _environment() -> dict[str, str]:
     return {
+        # The worker and kernel import the very raytrace the grader runs, wherever it came from
+        # (an editable install, a wheel, a checkout on sys.path), and nothing beside it.
+        "PYTHONPATH": PACKAGE_HOME,
         "PATH": f"{Path(sys.executable).parent}:/usr/local/bin:/usr/bin:/bin",
         "HOME": "/tmp/home",
         "TMPDIR": "/tmp",
@@ -153,6 +162,9 @@ mount --rbind /dev "$root/dev"
 touch "$root/grader/submission.ipynb"
 mount --bind {notebook} "$root/grader/submission.ipynb"
 mount -o remount,bind,ro "$root/grader/submission.ipynb"
+mkdir -p "$root{package_home}/raytrace"
+mount --bind {package} "$root{package_home}/raytrace"
+mount -o remount,bind,ro "$root{package_home}/raytrace"
 cd "$root/tmp"
 exec chroot "$root" /usr/bin/env -i {env} "$@"
 """
@@ -173,6 +185,7 @@ def command(argv: list[str], notebook: Path, kind: str | None) -> list[str]:
         script = _UNSHARE_SCRIPT.format(
             tmp_mb=TMP_MB, readonly=" ".join(map(shlex.quote, readonly)),
             links=" ".join(links), notebook=shlex.quote(str(notebook)), env=env,
+            package=shlex.quote(str(_package())), package_home=PACKAGE_HOME,
         )  # fmt: skip
         return [*_unshare_prefix(), "sh", "-c", script, "sandbox", *argv]
     return list(argv)
