@@ -492,7 +492,7 @@ def project(camera, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return xy[..., 0], xy[..., 1], depth
 
 
-def ball_outline(camera, name: str, count: int = 600):
+def ball_outline(camera, name: str, count: int = 4000):
     """The picture of a ball of the lesson's scene: its projected surface points (None where part
     of it is behind the camera)."""
     center, radius = BALLS[name]
