@@ -139,7 +139,8 @@ def test_a_gpu_sized_wavefront_runs_here_and_gives_the_same_image(cover, key):
 
 
 def test_the_sphere_count_benchmark_puts_brute_force_beside_the_clusters(tmp_path):
-    config = bench_scaling.ScalingConfig(grids=(3, 11), width=16, spp=1, max_depth=3, repeats=1)
+    # The cover fixture's image size: the 487-sphere kernels are the ones compiled already.
+    config = bench_scaling.ScalingConfig(grids=(3, 11), width=32, spp=1, max_depth=3, repeats=1)
     result = bench_scaling.run(config)
     variants = [(r["spheres"], r["variant"]) for r in result["rows"]]
     # 40 spheres keep brute force alone: the clusters exist only where they pay.
