@@ -323,7 +323,31 @@ def _run_question(question: Question, answer: Answer, seconds_per_check: float |
     note = ""
     if all(r.message.startswith("not implemented") for r in results):
         note = f"{question.name} is not written yet: replace `raise NotImplementedError()`"
+    elif question.helpers and not timed_out:
+        note = _own_helpers_note(question, answer, results, seconds_per_check)
     return QuestionResult(
         question.exercise, question.name, question.title, tuple(results), tuple(hints),
         tuple(names), note,
     )  # fmt: skip
+
+
+def _own_helpers_note(question: Question, answer: Answer, results, seconds: float | None) -> str:
+    """The question was graded with correct versions of its helpers; say whether the student's
+    own helpers would have changed that (the first public check that would then fail). The
+    score stands: a helper's mistake is charged to the helper's own question."""
+    own = answer.own_helpers()
+    helpers = " and ".join(question.helpers)
+    for check, result in zip(question.checks, results):
+        if check.hidden or not result.passed:
+            continue
+        try:
+            with time_limit(seconds):
+                check.run(own)
+        except (Missing, DelegatedAnswer, TimeLimit, TimedOut):
+            return ""  # the helper's own question says so
+        except Exception as err:  # noqa: BLE001 - the student's helper failed this check
+            return short(
+                f"{question.name} was checked with a correct {helpers}. With your own {helpers} "
+                f"it would fail '{check.name}': {_error_message(err)}"
+            )
+    return ""

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .core import Check, Failure, Mistake, Question, run_seed
-from .probe import attempt, close, expect_close, fmt, parts, same_direction, unit_vector, vec
+from .probe import attempt, close, differ_vector, fmt, parts, same_direction, unit_vector, vec
 
 EXERCISE = "01-camera-basis"
 
@@ -42,11 +42,23 @@ def answer(fn, case):
     return vec(u, "u"), vec(v, "v"), vec(w, "w")
 
 
+MEANING = {
+    "u": "the camera's right",
+    "v": "the picture's up",
+    "w": "the direction from lookat back to lookfrom",
+}
+
+
+def _where(case) -> str:
+    return f"for lookfrom={fmt(case[0])}, lookat={fmt(case[1])}, vup={fmt(case[2])}"
+
+
 def _expect(fn, case, which: str, rtol=1e-4):
     got = dict(zip("uvw", answer(fn, case)))
     want = dict(zip("uvw", reference(*case)))
     for name in which:
-        expect_close(got[name], want[name], f"{name} for lookfrom={case[0]}, lookat={case[1]}")
+        if not close(got[name], want[name], rtol):
+            raise Failure(differ_vector(got[name], want[name], name, MEANING[name], _where(case)))
 
 
 def check_shapes(fn):
@@ -68,13 +80,22 @@ def check_v(fn):
 
 def check_right_handed(fn):
     u, v, w = answer(fn, TILTED_VUP)
-    gram = np.array([[a @ b for b in (u, v, w)] for a in (u, v, w)])
-    if not close(gram, np.eye(3)):
-        raise Failure(
-            f"u, v, w should be unit length and perpendicular; their dot products {fmt(gram)}"
-        )
+    frame = {"u": u, "v": v, "w": w}
+    for name, a in frame.items():
+        if not close(np.linalg.norm(a), 1.0):
+            raise Failure(f"{name} is {fmt(np.linalg.norm(a))} long {_where(TILTED_VUP)}")
+    for a, b in ("uv", "uw", "vw"):
+        cos = float(frame[a] @ frame[b])
+        if abs(cos) > 1e-4:
+            angle = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+            raise Failure(
+                f"{a} and {b} are {angle:.1f} degrees apart, not perpendicular, {_where(TILTED_VUP)}"
+            )
     if not close(np.cross(u, v), w):
-        raise Failure("cross(u, v) should equal w (a right-handed frame)")
+        raise Failure(
+            f"u, v, w form a left-handed frame (the mirror image of a right-handed one) "
+            f"{_where(TILTED_VUP)}: the picture would come out mirrored"
+        )
 
 
 def check_tilted_vup(fn):
@@ -156,9 +177,7 @@ QUESTIONS = (
             Check("w is a unit vector pointing from lookat back to lookfrom", 2, check_w),
             Check("u is a unit vector pointing to the right of the image", 2, check_u),
             Check("v is a unit vector pointing up the image", 2, check_v),
-            Check(
-                "u, v, w are orthonormal and right-handed (cross(u, v) = w)", 1, check_right_handed
-            ),
+            Check("u, v, w are orthonormal and right-handed", 1, check_right_handed),
             Check("vup need not be perpendicular to the view direction", 1, check_tilted_vup),
             Check("20 random cameras", 2, check_random, hidden=True),
             Check("a camera far from the origin", 1, check_far, hidden=True),
@@ -166,39 +185,41 @@ QUESTIONS = (
         (
             Mistake(
                 "w not normalised",
-                "w is not a unit vector: divide lookfrom - lookat by its length, "
-                "w = unit(lookfrom - lookat).",
+                "w points the right way but is not one unit long: what do you divide a vector by "
+                "to make it a unit vector?",
                 w_not_normalised,
             ),
             Mistake(
                 "w points forward",
-                "w points forward, from lookfrom to lookat. The book's w points backward, "
-                "w = unit(lookfrom - lookat), and the camera looks down -w.",
+                "w points forward, from lookfrom towards lookat. The camera looks down -w, so w "
+                "must point backward, from the scene to the camera.",
                 w_forward,
             ),
             Mistake(
                 "cross product swapped (mirrored)",
-                "u points left: cross(w, vup) instead of cross(vup, w), with v still up, mirrors "
-                "the image left to right (a left-handed frame). Use u = unit(cross(vup, w)) and "
-                "v = cross(w, u).",
+                "u points to the camera's left while v points up: the frame is left-handed and "
+                "the picture comes out mirrored. u must point to the camera's right; which order "
+                "of the cross product of vup and w gives that?",
                 cross_swapped_mirror,
             ),
             Mistake(
                 "cross product swapped (turned)",
-                "u points left and v down: cross(w, vup) instead of cross(vup, w) flips u, and "
-                "v = cross(w, u) then flips too, turning the picture upside down. Use "
-                "u = unit(cross(vup, w)).",
+                "u points to the camera's left, and v, made from w and u, then points down: the "
+                "picture is turned upside down. u must point to the camera's right; which order "
+                "of the cross product of vup and w gives that?",
                 cross_swapped_turned,
             ),
             Mistake(
                 "v points down",
-                "v points down: the order of a cross product matters, use v = cross(w, u).",
+                "v points down the picture. u, v, w must form a right-handed frame (right, up, "
+                "backward); which order of the cross product of w and u gives an up vector?",
                 v_down,
             ),
             Mistake(
                 "u not normalised",
-                "u is not a unit vector when vup is not perpendicular to the view direction: "
-                "normalise it, u = unit(cross(vup, w)).",
+                "u points to the right but is not one unit long when vup is not perpendicular to "
+                "the view: the cross product of two unit vectors is a unit vector only when they "
+                "are perpendicular.",
                 u_not_normalised,
             ),
         ),

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from .core import Check, Failure, Mistake, Question, run_seed
-from .probe import attempt, close, number, parts
+from .probe import attempt, close, differ_number, fmt, number, parts
 
 EXERCISE = "02-field-of-view"
 
@@ -26,13 +27,19 @@ def reference_viewport(vfov, focus_dist, image_width, aspect_ratio):
 
 def _height(fn, image_width, aspect_ratio):
     got = fn(image_width, aspect_ratio)
+    where = f"for image_width={image_width}, aspect_ratio={fmt(aspect_ratio)}"
     if isinstance(got, bool) or not isinstance(got, (int, np.integer)):
-        raise Failure(f"should return a whole number (an int), got {got!r}")
+        raise Failure(f"should return a whole number (an int), got {fmt(got)} {where}")
     want = reference_height(image_width, aspect_ratio)
     if got != want:
-        raise Failure(
-            f"image_width={image_width}, aspect_ratio={aspect_ratio:.6g}: expected {want}, got {got}"
-        )
+        rows = image_width / aspect_ratio
+        if got < 1:
+            raise Failure(f"the image is {got} pixels high {where}: it has no rows at all")
+        if abs(got - rows) < 1 and got > rows:
+            raise Failure(
+                f"{got} rows {where}, where only {fmt(rows)} rows fit: a part row was counted"
+            )
+        raise Failure(f"{got} rows {where}: that makes the aspect ratio {fmt(image_width / got)}")
 
 
 def check_height_book(fn):
@@ -75,13 +82,20 @@ def _expect(fn, vfov, focus_dist, image_width, aspect_ratio, which="wh"):
     got = dict(zip("wh", _viewport(fn, vfov, focus_dist, image_width, aspect_ratio)))
     want = dict(zip("wh", reference_viewport(vfov, focus_dist, image_width, aspect_ratio)))
     names = {"w": "viewport_width", "h": "viewport_height"}
+    where = (
+        f"for vfov={fmt(vfov)}, focus_dist={fmt(focus_dist)}, image_width={image_width}, "
+        f"aspect_ratio={fmt(aspect_ratio)}"
+    )
+    if "w" in which and "h" in which and close(got["h"], want["h"]) and got["h"] != 0:
+        ratio, real = got["w"] / got["h"], want["w"] / want["h"]
+        if not close(ratio, real):
+            raise Failure(
+                f"the viewport's width over its height is {fmt(ratio)} {where}, but the image "
+                f"of whole pixels is {image_width} by {reference_height(image_width, aspect_ratio)}"
+            )
     for k in which:
         if not close(got[k], want[k]):
-            raise Failure(
-                f"vfov={vfov}, focus_dist={focus_dist}, image_width={image_width}, "
-                f"aspect_ratio={aspect_ratio:.6g}: expected {names[k]} {want[k]:.6g}, "
-                f"got {got[k]:.6g}"
-            )
+            raise Failure(differ_number(got[k], want[k], names[k], where))
 
 
 def check_viewport_shape(fn):
@@ -157,13 +171,14 @@ QUESTIONS = (
         (
             Mistake(
                 "rounded to nearest",
-                "the book rounds the height down, int(image_width / aspect_ratio); round() "
-                "gives 169 instead of 168 for 300 pixels at 16:9.",
+                "the height was rounded to the nearest whole number: 300 pixels at 16:9 make "
+                "168.75 rows, and only 168 whole rows fit. Which conversion keeps the whole part?",
                 height_rounded,
             ),
             Mistake(
                 "height not clamped",
-                "a very wide ratio gives height 0: clamp it, max(1, ...).",
+                "a very wide aspect ratio gave an image 0 pixels high; an image needs at least "
+                "one row.",
                 height_not_clamped,
             ),
         ),
@@ -174,7 +189,7 @@ QUESTIONS = (
         "The viewport's size from vfov",
         (
             Check("returns two numbers (viewport_width, viewport_height)", 1, check_viewport_shape),
-            Check("vfov 90 at focus_dist 1 gives a viewport 2 high", 2, check_viewport_90),
+            Check("a vfov of 90 degrees at focus_dist 1", 2, check_viewport_90),
             Check("vfov 20 at focus_dist 10", 2, check_viewport_20),
             Check("the width uses the real image ratio", 2, check_real_ratio),
             Check("the viewport grows with focus_dist", 1, check_focus_dist),
@@ -183,34 +198,42 @@ QUESTIONS = (
         (
             Mistake(
                 "degrees used as radians",
-                "vfov is in degrees but tan() takes radians: theta = degrees_to_radians(vfov) "
-                "(math.radians or jnp.deg2rad).",
+                "vfov is in degrees, but the tangent takes its angle in radians: convert the "
+                "angle first.",
                 degrees_as_radians,
             ),
             Mistake(
                 "tan(theta) instead of tan(theta/2)",
-                "vfov is the whole angle from the bottom of the view to the top; the half above "
-                "the view direction gives h = tan(theta / 2), not tan(theta).",
+                "vfov is the whole angle from the bottom of the view to the top. The right "
+                "triangle from the camera to the top edge of the viewport has only half of it.",
                 full_angle,
             ),
             Mistake(
                 "half the viewport",
-                "h = tan(theta / 2) is half the viewport's height (at distance 1): "
-                "viewport_height = 2 * h * focus_dist.",
+                "the viewport is half as high as it should be: the tangent of the half-angle "
+                "reaches from the view's centre to its top edge, half of the viewport.",
                 missing_two,
             ),
             Mistake(
                 "focus_dist ignored",
-                "the viewport sits focus_dist in front of the camera, so it is that many times "
-                "larger: viewport_height = 2 * h * focus_dist.",
+                "the viewport does not grow with focus_dist: it sits focus_dist in front of the "
+                "camera, and the same angle spans more there than at distance 1.",
                 ignores_focus_dist,
             ),
             Mistake(
                 "requested aspect ratio",
-                "the width uses the requested aspect_ratio; use the real one, image_width / "
-                "image_height, after the height was rounded down to whole pixels.",
+                "the width uses the requested aspect_ratio; once the height is rounded down to "
+                "whole pixels the image's real ratio differs, and the viewport must match the "
+                "image.",
                 requested_ratio,
             ),
         ),
     ),
+)
+
+
+# viewport_size calls image_height_for: it is graded with a correct one (one mistake, one question).
+QUESTIONS = (
+    dataclasses.replace(QUESTIONS[0], reference=reference_height),
+    dataclasses.replace(QUESTIONS[1], helpers=("image_height_for",)),
 )

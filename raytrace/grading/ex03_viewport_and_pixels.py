@@ -7,7 +7,7 @@ import numpy as np
 
 from .core import Check, Failure, Mistake, Question, run_seed
 from .ex01_camera_basis import reference as basis
-from .probe import attempt, close, expect_close, fmt, parts, vec
+from .probe import attempt, close, expect_vector, num, parts, vec
 
 EXERCISE = "03-viewport-and-pixels"
 
@@ -41,14 +41,18 @@ def check_vectors_shape(fn):
     _vectors(fn, BOOK_U, BOOK_V, 3.2, 1.8)
 
 
+ALONG_U, DOWN_V = "the camera's right (u)", "the way down the picture (against v)"
+BOOK_SIZE = "for a viewport 3.2 wide and 1.8 high"
+
+
 def check_viewport_u(fn):
     got = _vectors(fn, BOOK_U, BOOK_V, 3.2, 1.8)[0]
-    expect_close(got, 3.2 * BOOK_U, "viewport_u (width 3.2 along u)")
+    expect_vector(got, 3.2 * BOOK_U, "viewport_u", ALONG_U, BOOK_SIZE)
 
 
 def check_viewport_v(fn):
     got = _vectors(fn, BOOK_U, BOOK_V, 3.2, 1.8)[1]
-    expect_close(got, -1.8 * BOOK_V, "viewport_v (height 1.8, down the image)")
+    expect_vector(got, -1.8 * BOOK_V, "viewport_v", DOWN_V, BOOK_SIZE)
 
 
 def check_vectors_random(fn):
@@ -57,8 +61,10 @@ def check_vectors_random(fn):
         u, v, _w = basis(rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
         width, height = (float(x) for x in rng.uniform(0.1, 10, 2))
         got = _vectors(fn, u, v, width, height)
-        for g, want, name in zip(got, reference_vectors(u, v, width, height), ("u", "v")):
-            expect_close(g, want, f"viewport_{name}")
+        for g, want, name, meaning in zip(
+            got, reference_vectors(u, v, width, height), "uv", (ALONG_U, DOWN_V)
+        ):
+            expect_vector(g, want, f"viewport_{name}", meaning, "for another camera")
 
 
 def _vectors_are(fn, want_u, want_v):
@@ -95,16 +101,44 @@ def check_grid_shape(fn):
 
 
 def check_delta_u(fn):
-    expect_close(_grid(fn)[1], VIEWPORT[0] / SIZE[0], "pixel_delta_u (viewport_u / image_width)")
+    expect_vector(_grid(fn)[1], VIEWPORT[0] / SIZE[0], "pixel_delta_u",
+                  "viewport_u", "for a 16 x 9 image")  # fmt: skip
 
 
 def check_delta_v(fn):
-    expect_close(_grid(fn)[2], VIEWPORT[1] / SIZE[1], "pixel_delta_v (viewport_v / image_height)")
+    expect_vector(_grid(fn)[2], VIEWPORT[1] / SIZE[1], "pixel_delta_v",
+                  "viewport_v", "for a 16 x 9 image")  # fmt: skip
+
+
+def misplaced(got, want, w, du, dv) -> str:
+    """Where the point ``got`` is from where it should be, in pixels across and down the picture
+    and in scene units along the view (``w`` backward): "0.5 pixel left and 0.5 pixel up"."""
+    d = np.asarray(got, np.float64) - want
+    across, down = d @ du / (du @ du), d @ dv / (dv @ dv)
+    forward = -(d @ w)
+    words = []
+    for amount, plus, minus, unit in (
+        (across, "right", "left", "pixel"), (down, "down", "up", "pixel"),
+        (forward, "further from the camera", "nearer the camera", "units"),
+    ):  # fmt: skip
+        if abs(amount) > 1e-4 * max(1.0, np.linalg.norm(want)):
+            where = plus if amount > 0 else minus
+            if unit == "units":
+                words.append(f"{num(abs(amount))} units {where}")
+            else:
+                words.append(f"{num(abs(amount))} {unit} {where}")
+    return " and ".join(words) or "off by a tiny amount"
 
 
 def check_pixel00(fn):
     want = reference_grid(CENTER, BOOK_W, FOCUS, *VIEWPORT, *SIZE)[0]
-    expect_close(_grid(fn)[0], want, "pixel00_loc (the centre of the top-left pixel)")
+    got = _grid(fn)[0]
+    if not close(got, want):
+        du, dv = VIEWPORT[0] / SIZE[0], VIEWPORT[1] / SIZE[1]
+        raise Failure(
+            f"pixel00_loc is {misplaced(got, want, BOOK_W, du, dv)} of the centre of the "
+            "top-left pixel"
+        )
 
 
 def check_middle_pixel(fn):
@@ -115,8 +149,9 @@ def check_middle_pixel(fn):
     want = CENTER - FOCUS * BOOK_W
     if not close(middle, want):
         raise Failure(
-            f"the middle pixel of a 15 x 9 image should be focus_dist straight ahead, at "
-            f"{fmt(want)}; it is at {fmt(middle)}"
+            "the middle pixel of a 15 x 9 image is "
+            f"{misplaced(middle, want, BOOK_W, vp[0] / size[0], vp[1] / size[1])} of the point "
+            "focus_dist straight ahead of the camera"
         )
 
 
@@ -129,8 +164,14 @@ def check_grid_random(fn):
         vp = reference_vectors(u, v, *(float(x) for x in rng.uniform(0.5, 10, 2)))
         size = (int(rng.integers(1, 500)), int(rng.integers(1, 500)))
         got = _grid(fn, center, w, focus, vp, size)
-        for g, want, name in zip(got, reference_grid(center, w, focus, *vp, *size), "pdd"):
-            expect_close(g, want, name)
+        want = reference_grid(center, w, focus, *vp, *size)
+        if not close(got[0], want[0]):
+            raise Failure(
+                f"pixel00_loc is {misplaced(got[0], want[0], w, want[1], want[2])} of the "
+                "centre of the top-left pixel, for another camera"
+            )
+        expect_vector(got[1], want[1], "pixel_delta_u", "viewport_u", "for another camera")
+        expect_vector(got[2], want[2], "pixel_delta_v", "viewport_v", "for another camera")
 
 
 def _grid_variant(fn, pixel00):
@@ -179,13 +220,14 @@ QUESTIONS = (
         (
             Mistake(
                 "viewport_v not negated",
-                "viewport_v points up: pixel rows are counted from the top down while v points "
-                "up, so viewport_v = viewport_height * -v.",
+                "viewport_v points up the picture. Pixel rows are counted from the top down, "
+                "while v points up: which way must viewport_v point?",
                 v_not_negated,
             ),
             Mistake(
                 "width and height swapped",
-                "viewport_u spans the width and viewport_v the height.",
+                "the sizes are swapped: viewport_u spans the viewport's width and viewport_v its "
+                "height.",
                 sizes_swapped,
             ),
         ),
@@ -196,8 +238,8 @@ QUESTIONS = (
         "Pixel deltas and pixel00_loc",
         (
             Check("returns three 3-vectors (pixel00_loc, deltas)", 1, check_grid_shape),
-            Check("pixel_delta_u is viewport_u / image_width", 1, check_delta_u),
-            Check("pixel_delta_v is viewport_v / image_height", 1, check_delta_v),
+            Check("pixel_delta_u is one pixel's step across", 1, check_delta_u),
+            Check("pixel_delta_v is one pixel's step down", 1, check_delta_v),
             Check("pixel00_loc is the centre of the top-left pixel", 2, check_pixel00),
             Check("the middle pixel is focus_dist straight ahead", 1, check_middle_pixel),
             Check("10 random cameras", 2, check_grid_random, hidden=True),
@@ -205,32 +247,31 @@ QUESTIONS = (
         (
             Mistake(
                 "no half-pixel offset",
-                "pixel00_loc is the upper-left corner of the viewport: the pixel's centre is "
-                "half a pixel in, pixel00_loc = viewport_upper_left + 0.5 * (pixel_delta_u + "
-                "pixel_delta_v).",
+                "pixel00_loc is the viewport's upper-left corner, not the centre of the top-left "
+                "pixel: that centre is half a pixel further in, across and down.",
                 no_half_pixel,
             ),
             Mistake(
                 "viewport behind the camera",
-                "the viewport is behind the camera: the camera looks down -w, so "
-                "viewport_upper_left = center - focus_dist * w - viewport_u / 2 - viewport_v / 2.",
+                "the viewport is behind the camera: the camera looks down -w, so the viewport "
+                "lies on the side of the camera that w points away from.",
                 w_added,
             ),
             Mistake(
                 "focus_dist ignored",
-                "the viewport sits focus_dist in front of the camera: center - focus_dist * w.",
+                "the viewport sits 1 unit in front of the camera; it should be focus_dist away.",
                 focus_ignored,
             ),
             Mistake(
                 "deltas swapped",
-                "pixel_delta_u divides viewport_u by the image width, pixel_delta_v divides "
-                "viewport_v by the image height.",
+                "a pixel delta is divided by the wrong count: one step across shares the "
+                "viewport's width among the columns, one step down its height among the rows.",
                 deltas_swapped,
             ),
             Mistake(
                 "upper left not reached",
-                "start from the viewport's upper-left corner: subtract viewport_u / 2 and "
-                "viewport_v / 2 from the viewport's centre.",
+                "pixel00_loc starts from the viewport's centre, not its upper-left corner: the "
+                "corner is half the viewport to the left of the centre and half of it up.",
                 upper_left_not_centred,
             ),
         ),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -11,11 +12,13 @@ import numpy as np
 from .. import camera as rtcamera
 from .answer import StudentError
 from .core import Check, Failure, Mistake, Question, memo, run_seed
-from .probe import attempt, close, fmt, vec
+from .probe import attempt, close, fmt, num, vec
 from .rayprobe import (
-    CHI2_LIMIT_9DOF,
+    ACROSS,
+    DOWN,
     SAMPLES,
     expect_deterministic,
+    first_repeat,
     inside_pixel,
     many_rays,
     mean_tolerance,
@@ -23,7 +26,7 @@ from .rayprobe import (
     over_keys,
     probe_keys,
     ray_parts,
-    uniform_chi2,
+    uniform_symptom,
 )
 
 EXERCISE = "04-get-ray"
@@ -31,12 +34,18 @@ UNIFORM_SD = 12**-0.5  # the standard deviation of a uniform offset in [-0.5, 0.
 
 
 def probe_camera(**kw):
+    """The checks' camera (8 x 6 pixels unless ``kw`` says otherwise), made once per process."""
     settings = {
         "image_width": 8, "image_height": 6, "vfov": 40.0, "lookfrom": (-2.0, 2.0, 1.0),
         "lookat": (0.0, 0.0, -1.0), "focus_dist": 3.4,
     }  # fmt: skip
     settings.update(kw)
-    return rtcamera.initialize(**settings)
+    return _camera(tuple(sorted(settings.items())))
+
+
+@functools.lru_cache(maxsize=64)
+def _camera(settings: tuple):
+    return rtcamera.initialize(**dict(settings))
 
 
 # --- sample_square ------------------------------------------------------------------------------
@@ -58,31 +67,33 @@ def check_square_shape(fn):
 def check_square_keys(fn):
     expect_deterministic(
         lambda k: np.asarray(fn(k)), 1,
-        "the same key should give the same offsets (no hidden random state)",
-        "two different keys gave the same offsets: draw them from the key",
+        "the same key gave two different offsets: is there random state outside the key?",
+        "two different keys gave the same offsets: they do not come from the key",
     )  # fmt: skip
+
+
+OFFSETS = (("the first offset (across)", ACROSS), ("the second offset (down)", DOWN))
 
 
 def check_square_range(fn):
     s = _squares(fn)
-    lo, hi, mean = s.min(axis=0), s.max(axis=0), s.mean(axis=0)
-    if np.any(lo < -0.5) or np.any(hi >= 0.5 + 1e-6):
-        raise Failure(f"offsets should lie in [-0.5, 0.5); they range from {fmt(lo)} to {fmt(hi)}")
-    if np.any(np.abs(mean) > mean_tolerance(UNIFORM_SD, len(s))):
-        raise Failure(f"offsets should average 0 (the pixel's centre); they average {fmt(mean)}")
+    for axis, (what, ends) in enumerate(OFFSETS):
+        symptom = uniform_symptom(s[:, axis], -0.5, 0.5, what, ends)
+        if symptom and "tenth" not in symptom:  # the range and the centre; the spread is next
+            raise Failure(symptom)
 
 
 def check_square_uniform(fn):
     s = _squares(fn)
-    for axis in (0, 1):
-        chi2 = uniform_chi2(s[:, axis], -0.5, 0.5)
-        if chi2 > CHI2_LIMIT_9DOF:
-            raise Failure(
-                f"offset {axis} is not uniform over [-0.5, 0.5): chi-square {chi2:.1f} on 9 "
-                "degrees of freedom"
-            )
-    if abs(np.corrcoef(s[:, 0], s[:, 1])[0, 1]) > mean_tolerance(1.0, len(s)):
-        raise Failure("the two offsets are correlated: draw two independent numbers")
+    for axis, (what, ends) in enumerate(OFFSETS):
+        symptom = uniform_symptom(s[:, axis], -0.5, 0.5, what, ends)
+        if symptom:
+            raise Failure(symptom)
+    r = float(np.corrcoef(s[:, 0], s[:, 1])[0, 1])
+    if abs(r) > mean_tolerance(1.0, len(s)):
+        raise Failure(
+            f"the two offsets move together (correlation {r:.2f}; independent draws have about 0)"
+        )
 
 
 def _square_stats(fn):
@@ -126,9 +137,8 @@ def check_ray_origin(fn):
     camera = probe_camera()
     origin, _ = _one(fn, camera, jax.random.key(4), 2, 1)
     if not close(origin, camera.center):
-        raise Failure(
-            f"the ray should start at the camera centre {fmt(camera.center)}, got {fmt(origin)}"
-        )
+        gap = np.linalg.norm(origin - np.asarray(camera.center, np.float64))
+        raise Failure(f"the ray starts {num(gap)} units away from the camera centre")
 
 
 def _through_pixel(fn, camera, i, j, seed):
@@ -144,50 +154,53 @@ def check_ray_pixel(fn):
     for i, j in ((2, 1), (7, 0), (0, 5)):
         dx, dy = _through_pixel(fn, camera, i, j, seed=5 + i)
         if not inside_pixel(dx, dy):
-            mean = fmt([np.nanmean(dx) + i, np.nanmean(dy) + j])
+            if not np.all(np.isfinite(dx) & np.isfinite(dy)):
+                raise Failure(
+                    f"some rays for pixel (i={i}, j={j}) never reach the viewport (they point "
+                    "away from it)"
+                )
+            mean = fmt([np.mean(dx) + i, np.mean(dy) + j])
             raise Failure(
-                f"rays for pixel (i={i}, j={j}) should cross the viewport inside that pixel; "
-                f"on average they cross at pixel {mean}"
+                f"rays for pixel (i={i}, j={j}) cross the viewport outside that pixel: on "
+                f"average at pixel {mean}"
             )
 
 
 def check_ray_jitter(fn):
     camera = probe_camera()
     dx, dy = _through_pixel(fn, camera, 3, 2, seed=6)
-    for name, d in (("across", dx), ("down", dy)):
-        if np.ptp(d) < 0.5:
-            raise Failure(
-                f"rays should be spread over the whole pixel; {name} they span {np.ptp(d):.3f} pixel"
-            )
-        if abs(np.mean(d)) > mean_tolerance(UNIFORM_SD, len(d)):
-            raise Failure(
-                f"rays should centre on the pixel; {name} they are {np.mean(d):+.3f} pixel off"
-            )
-        if uniform_chi2(d, -0.5, 0.5) > CHI2_LIMIT_9DOF:
-            raise Failure(f"rays should spread uniformly over the pixel ({name})")
+    for what, d, ends in (("the jitter across", dx, ACROSS), ("the jitter down", dy, DOWN)):
+        symptom = uniform_symptom(d, -0.5, 0.5, f"{what} (in pixels)", ends)
+        if symptom:
+            raise Failure(f"rays for pixel (i=3, j=2): {symptom}")
 
 
 def check_ray_keys(fn):
     camera = probe_camera()
     expect_deterministic(
         lambda k: _one(fn, camera, k, 1, 1)[1], 7,
-        "the same key should give the same ray",
-        "two different keys gave the same ray: draw the jitter from the key",
+        "the same key gave two different rays: is there random state outside the key?",
+        "two different keys gave the same ray: the jitter does not come from the key",
     )  # fmt: skip
 
 
 def check_ray_jit(fn):
+    """Jit-ability only: the jitted function gives what the same function gives without jit
+    (whether that is right is the other checks' business)."""
     camera = probe_camera(image_width=5, image_height=3, lookfrom=(1.0, 0.5, 4.0), vfov=70.0)
+    args = (camera, jax.random.key(8), jnp.int32(4), jnp.int32(2))
+    plain = ray_parts(fn(*args))
     try:
-        ray = fn.jit(camera, jax.random.key(8), jnp.int32(4), jnp.int32(2))
+        jitted = ray_parts(fn.jit(*args))
     except StudentError as err:
         if err.type_name == "NotImplementedError":
             raise
-        raise Failure(f"get_ray should work under jax.jit ({err.type_name})") from err
-    origin, direction = ray_parts(ray)
-    dx, dy = offsets(camera, origin, direction, 4, 2)
-    if not inside_pixel(dx, dy):
-        raise Failure("under jit the ray missed its pixel")
+        raise Failure(
+            f"get_ray fails under jax.jit, where i and j are traced: {err.type_name}: {err.message}"
+        ) from err
+    for name, a, b in zip(("origin", "direction"), plain, jitted):
+        if not close(a, b, rtol=1e-3):
+            raise Failure(f"under jax.jit get_ray returns another ray {name} than without it")
 
 
 def check_ray_other_camera(fn):
@@ -198,7 +211,7 @@ def check_ray_other_camera(fn):
         image_width=width, image_height=height, lookfrom=tuple(rng.uniform(-5, 5, 3)),
         lookat=(0.0, 0.5, 0.0), vup=(0.2, 1.0, 0.1), vfov=float(rng.uniform(20, 120)),
     )  # fmt: skip
-    origin, direction = many_rays(fn, camera, probe_keys(300, run_seed()), i, j)
+    origin, direction = many_rays(fn, camera, probe_keys(SAMPLES, run_seed()), i, j)
     dx, dy = offsets(camera, origin, direction, i, j)
     if not (inside_pixel(dx, dy) and close(origin, np.broadcast_to(camera.center, origin.shape))):
         raise Failure("wrong rays for another camera")
@@ -240,25 +253,27 @@ def direction_from_origin(fn):
 RAY_MISTAKES = (
     Mistake(
         "jitter in [0, 1)",
-        "the jitter is in [0, 1) instead of [-0.5, 0.5): the samples sit half a pixel to the "
-        "right and below the pixel's centre, and the picture shifts. Subtract 0.5.",
+        "the rays cross the viewport half a pixel right of and below the pixel's centre on "
+        "average, so the whole picture shifts: the jitter must be centred on the pixel.",
         ray_jitter_zero_one,
     ),
     Mistake(
         "no jitter",
-        "every ray goes through the pixel's centre: add the random offsets of sample_square(key) "
-        "times pixel_delta_u and pixel_delta_v, or averaging samples cannot smooth edges.",
+        "every ray goes through the pixel's centre: without a random offset across the pixel, "
+        "averaging samples cannot smooth the edges. The offset is measured in pixels; which "
+        "vectors turn pixels into steps on the viewport?",
         ray_no_jitter,
     ),
     Mistake(
         "i and j swapped",
-        "i is the column (it moves along pixel_delta_u) and j the row (along pixel_delta_v).",
+        "the ray goes through pixel (j, i) instead of (i, j): i counts columns, across the "
+        "picture, and j counts rows, down it.",
         ij_swapped,
     ),
     Mistake(
         "direction is the pixel sample",
-        "the direction is the point on the viewport itself; it should point from the origin to "
-        "it: direction = pixel_sample - ray_origin.",
+        "the direction is the point on the viewport itself, as if every ray started at the "
+        "world's origin: the direction must lead from the ray's start to that point.",
         direction_from_origin,
     ),
 )
@@ -292,8 +307,12 @@ def check_image_shape(fn):
 def check_image_pixels(fn):
     dx, dy = _image_rays(fn, probe_camera(), 13, 4)
     if not inside_pixel(dx, dy):
-        bad = np.argwhere(~((np.abs(dx) <= 0.501) & (np.abs(dy) <= 0.501)))[0]
-        raise Failure(f"ray [row {bad[0]}, column {bad[1]}, sample {bad[2]}] misses its pixel")
+        r, c, k = np.argwhere(~((np.abs(dx) <= 0.501) & (np.abs(dy) <= 0.501)))[0]
+        x, y = dx[r, c, k] + c, dy[r, c, k] + r
+        raise Failure(
+            f"ray [row {r}, column {c}, sample {k}] crosses the viewport at pixel "
+            f"({num(x)}, {num(y)}), outside its own pixel (i={c}, j={r})"
+        )
 
 
 def _samples_repeat(dx, dy):
@@ -306,30 +325,62 @@ def _pixels_repeat(dx, dy):
     return bool(np.allclose(dx, dx[:1, :1], atol=1e-5) and np.allclose(dy, dy[:1, :1], atol=1e-5))
 
 
+def _repeat(dx, dy, within: bool):
+    """The first two rays with the same jitter: two samples of one pixel (``within``), or of two
+    different pixels, comparing every pair."""
+    h, w, n = dx.shape
+    if within:
+        for r in range(h):
+            for c in range(w):
+                pair = first_repeat(np.stack([dx[r, c], dy[r, c]], -1))
+                if pair:
+                    return (r, c, pair[0]), (r, c, pair[1])
+        return None
+    pixels = np.concatenate([dx.reshape(h * w, n), dy.reshape(h * w, n)], -1)
+    pair = first_repeat(pixels)
+    if pair is None:
+        return None
+    a, b = divmod(pair[0], w), divmod(pair[1], w)
+    return (*a, None), (*b, None)
+
+
 def check_image_samples_differ(fn):
     dx, dy = _image_rays(fn, probe_camera(), 13, 4)
-    if _samples_repeat(dx, dy):
-        raise Failure("all samples of a pixel are the same ray")
+    pair = _repeat(dx, dy, within=True)
+    if pair:
+        (r, c, a), (_, _, b) = pair
+        raise Failure(
+            f"samples {a} and {b} of pixel (i={c}, j={r}) are the same ray: do they share a key?"
+        )
 
 
 def check_image_pixels_differ(fn):
     dx, dy = _image_rays(fn, probe_camera(), 13, 4)
-    if _pixels_repeat(dx, dy):
-        raise Failure("every pixel has the same jitter pattern")
+    pair = _repeat(dx, dy, within=False)
+    if pair:
+        (ra, ca, _), (rb, cb, _) = pair
+        raise Failure(
+            f"pixels (i={ca}, j={ra}) and (i={cb}, j={rb}) got the same jitter in every "
+            "sample: do they share their keys?"
+        )
 
 
 def check_image_keys(fn):
-    a = _trace_image(fn, probe_camera(), 16, 2)
-    b = _trace_image(fn, probe_camera(), 16, 2)
+    a = _image_rays(fn, probe_camera(), 13, 4)
+    b = _trace_image(fn, probe_camera(), 13, 4)
     if not (np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])):
-        raise Failure("the same key should give the same rays")
+        raise Failure("the same key gave different rays: is there random state outside the key?")
 
 
 def check_image_uniform(fn):
-    dx, dy = _image_rays(fn, probe_camera(image_width=20, image_height=10), run_seed(), 10)
-    for d in (dx.ravel(), dy.ravel()):
-        if uniform_chi2(d, -0.5, 0.5) > CHI2_LIMIT_9DOF:
-            raise Failure("the jitter over the image is not uniform over the pixel")
+    # Three images of the probe's size (the same shapes: nothing new to compile), 576 rays.
+    seeds = np.random.default_rng([71, run_seed()]).integers(2**31, size=3)
+    images = [_image_rays(fn, probe_camera(), int(seed), 4) for seed in seeds]
+    dx, dy = (np.concatenate([image[k].ravel() for image in images]) for k in (0, 1))
+    for what, d, ends in (("the jitter across", dx, ACROSS), ("the jitter down", dy, DOWN)):
+        symptom = uniform_symptom(d, -0.5, 0.5, what, ends)
+        if symptom:
+            raise Failure(symptom)
 
 
 def _image_offsets(fn):
@@ -370,26 +421,27 @@ QUESTIONS = (
         (
             Mistake(
                 "jitter in [0, 1)",
-                "the offsets are in [0, 1) instead of [-0.5, 0.5): a sample would sit half a "
-                "pixel off the pixel's centre. Subtract 0.5 (or use minval=-0.5, maxval=0.5).",
+                "the offsets never go below 0: they fill [0, 1), so a sample sits half a pixel "
+                "off the pixel's centre on average. The pixel's square is centred on 0; how do "
+                "you move the range there?",
                 jitter_zero_one,
             ),
             Mistake(
                 "jitter in [-1, 1)",
-                "the offsets span [-1, 1): that is two pixels wide, so neighbours blur into each "
-                "other. The pixel's square is [-0.5, 0.5).",
+                "the offsets span [-1, 1), two pixels wide, so neighbours blur into each other: "
+                "the pixel's square is one pixel wide.",
                 jitter_minus_one_one,
             ),
             Mistake(
                 "normal jitter",
-                "the offsets look normally distributed: use jax.random.uniform for a uniform "
-                "square.",
+                "the offsets spread like a bell curve, past the pixel's edges: every point of "
+                "the pixel's square should be equally likely.",
                 jitter_normal,
             ),
             Mistake(
                 "key ignored",
-                "different keys give the same offsets: draw them with jax.random.uniform(key, "
-                "...), not from NumPy's global generator or a constant.",
+                "different keys give the same offsets: the randomness must come from the key "
+                "you are given, not from NumPy's global generator or a constant.",
                 ignores_key,
             ),
         ),
@@ -404,7 +456,7 @@ QUESTIONS = (
             Check("rays for pixel (i, j) cross the viewport inside that pixel", 2, check_ray_pixel),
             Check("rays spread uniformly over the pixel, centred on it", 2, check_ray_jitter),
             Check("the same key gives the same ray, another key another", 1, check_ray_keys),
-            Check("works under jax.jit (traced i and j)", 1, check_ray_jit),
+            Check("works under jax.jit, as without it (traced i and j)", 1, check_ray_jit),
             Check("another camera and pixel", 1, check_ray_other_camera, hidden=True),
         ),
         RAY_MISTAKES,
@@ -416,8 +468,8 @@ QUESTIONS = (
         (
             Check("returns rays of shape (rows, columns, samples, 3)", 1, check_image_shape),
             Check("every ray crosses the viewport inside its own pixel", 2, check_image_pixels),
-            Check("the samples of one pixel differ", 1, check_image_samples_differ),
-            Check("different pixels get different jitter", 1, check_image_pixels_differ),
+            Check("no two samples of a pixel are the same ray", 1, check_image_samples_differ),
+            Check("no two pixels get the same jitter", 1, check_image_pixels_differ),
             Check("the same key gives the same rays", 1, check_image_keys),
             Check("the jitter over a larger image is uniform", 1, check_image_uniform, hidden=True),
         ),
@@ -425,20 +477,20 @@ QUESTIONS = (
             Mistake(
                 "one key for every sample",
                 "one key is reused for every sample: all samples of a pixel are the same ray, so "
-                "averaging them removes no noise. Split the key, one per sample "
-                "(jax.random.split(key, n) or jax.random.fold_in(key, sample)).",
+                "averaging them removes no noise. Every sample needs a key of its own, made "
+                "from the one key you are given.",
                 key_per_sample_reused,
             ),
             Mistake(
                 "one key for every pixel",
-                "one key is reused for every pixel: every pixel gets the same jitter pattern, and "
-                "the noise repeats across the image. Give each pixel its own key.",
+                "the same keys are used in every pixel: every pixel gets the same jitter pattern, "
+                "and the noise repeats across the image. Each pixel needs keys of its own.",
                 key_per_pixel_reused,
             ),
             Mistake(
                 "columns and rows swapped",
-                "the rays come back as (columns, rows, ...): images are indexed [row j, "
-                "column i], so the shape is (image_height, image_width, samples, 3).",
+                "the rays come back as (columns, rows, samples, 3): an image is indexed by its "
+                "row first, then its column.",
                 image_axes,
             ),
         ),

@@ -15,6 +15,7 @@ import numpy as np
 from .. import camera as rtcamera
 from .core import Check, Failure, Mistake, Question
 from .ex01_camera_basis import reference as basis
+from .probe import fmt
 
 EXERCISE = "05-practice-camera"
 IMAGE_WIDTH, IMAGE_HEIGHT = 400, 225  # the lesson scene's image
@@ -39,7 +40,9 @@ def settings(fn) -> dict:
         )
     unknown = set(got) - KEYS
     if unknown:
-        raise Failure(f"unknown setting {min(unknown)!r}: use lookfrom, lookat, vup, vfov")
+        raise Failure(
+            f"unknown setting {fmt(min(unknown, key=str))}: use lookfrom, lookat, vup, vfov"
+        )
     missing = {"lookfrom", "lookat"} - set(got)
     if missing:
         raise Failure(f"missing {min(missing)!r}")
@@ -86,18 +89,18 @@ def extent(s: dict, ball: str):
     return x.min(), x.max(), y.min(), y.max()
 
 
-def inside_a_ball(s: dict) -> str | None:
-    for name, (center, radius) in {**BALLS, "ground": GROUND}.items():
+def inside_a_ball(s: dict, ground: bool = True) -> str | None:
+    for name, (center, radius) in {**BALLS, **({"ground": GROUND} if ground else {})}.items():
         if np.linalg.norm(s["lookfrom"] - center) <= radius:
             return "below the ground" if name == "ground" else f"inside the {name} ball"
     return None
 
 
-def check_valid(fn):
+def check_valid(fn, ground: bool = True):
     s = settings(fn)
-    where = inside_a_ball(s)
+    where = inside_a_ball(s, ground)
     if where:
-        raise Failure(f"lookfrom {tuple(s['lookfrom'])} is {where}")
+        raise Failure(f"lookfrom {fmt(s['lookfrom'])} is {where}")
 
 
 def _in_image(fn, ball):
@@ -151,38 +154,62 @@ def check_metal_in_view(fn):
     _in_image(fn, "metal")
 
 
+FILL, FILL_TOLERANCE = 0.80, 0.03  # the metal ball's share of the height: 77% to 83%
+
+
 def check_metal_80(fn):
     _, _, y0, y1 = _in_image(fn, "metal")
     fraction = (y1 - y0) / IMAGE_HEIGHT
-    if abs(fraction - 0.8) > 0.03:
-        advice = "zoom in: narrow vfov or move closer" if fraction < 0.8 else "zoom out: widen vfov"
-        raise Failure(f"the metal ball fills {fraction:.1%} of the image height: {advice}")
+    if abs(fraction - FILL) > FILL_TOLERANCE:
+        advice = (
+            "zoom in: narrow vfov or move closer" if fraction < FILL else "zoom out: widen vfov"
+        )
+        raise Failure(
+            f"the metal ball fills {fraction:.1%} of the image height, outside 77% to 83%: {advice}"
+        )
 
 
 def check_blue_in_view(fn):
     s = settings(fn)
     x, y, depth = project(s, [BALLS["blue"][0]])
     if not (depth[0] > 0 and 0 <= x[0] <= IMAGE_WIDTH and 0 <= y[0] <= IMAGE_HEIGHT):
-        raise Failure("the blue ball's centre should be in the picture")
+        raise Failure("the blue ball's centre is not in the picture")
+
+
+TURN_TOLERANCE = 10.0  # degrees: "upside down" is a half turn, 170 to 190 degrees
+
+
+def turn(s: dict) -> float | None:
+    """How far the picture is turned, in degrees (0: upright, 180: upside down, positive
+    anticlockwise): the angle in the picture between straight up and the world's up, projected
+    onto the image plane. None when the camera looks straight up or down (no up in the picture)."""
+    u, v, _w = basis(s["lookfrom"], s["lookat"], s["vup"])
+    up = np.array([0.0, 1.0, 0.0])
+    across, along = up @ u, up @ v
+    if math.hypot(across, along) < 1e-6:
+        return None
+    return math.degrees(math.atan2(-across, along))
 
 
 def check_upside_down(fn):
     s = settings(fn)
-    center, radius = BALLS["blue"]
-    top = np.asarray(center) + (0.0, radius, 0.0)
-    _, y, depth = project(s, [center, top])
-    if np.any(depth <= 0):
-        raise Failure("the blue ball is behind the camera")
-    if not y[1] > y[0]:
+    angle = turn(s)
+    if angle is None:
+        raise Failure("the camera looks straight up or down: the picture has no up or down")
+    if abs(abs(angle) - 180.0) > TURN_TOLERANCE:
+        if abs(angle) < TURN_TOLERANCE:
+            raise Failure("the picture is the right way up: the world's up points up the picture")
+        side = "anticlockwise" if angle > 0 else "clockwise"
         raise Failure(
-            "the top of the blue ball is still above its centre in the picture: the image is upright"
+            f"the picture is turned {abs(angle):.0f} degrees {side}; upside down is 180 (within "
+            f"{TURN_TOLERANCE:g})"
         )
 
 
 def check_above_ground(fn):
     s = settings(fn)
     if inside_a_ball(s) == "below the ground" or s["lookfrom"][1] < -0.5:
-        raise Failure("the camera is below the ground")
+        raise Failure(f"lookfrom {fmt(s['lookfrom'])} is below the ground")
 
 
 def vfov_in_radians(fn):
@@ -190,6 +217,20 @@ def vfov_in_radians(fn):
         return settings(fn)["vfov"] < 3.2
     except Exception:  # noqa: BLE001
         return False
+
+
+def vfov_from_angle(fn):
+    """vfov made by dividing the ball's angular size by 0.8, not its tangent."""
+    try:
+        s = settings(fn)
+    except Exception:  # noqa: BLE001
+        return False
+    center, radius = BALLS["metal"]
+    d = float(np.linalg.norm(s["lookfrom"] - np.asarray(center)))
+    if d <= radius:
+        return False
+    angle = 2 * math.degrees(math.asin(radius / d))
+    return abs(s["vfov"] - angle / FILL) < 0.01 * s["vfov"]
 
 
 def camera_below_ground(fn):
@@ -202,13 +243,17 @@ def camera_below_ground(fn):
 
 RADIANS = Mistake(
     "vfov in radians",
-    "vfov is in degrees: a vfov of about 1 is a tiny zoom, not a wide view.",
+    "vfov is in degrees: a vfov of about 1 is a view one degree high, an extreme zoom, not a "
+    "wide view.",
     vfov_in_radians,
 )
 
 
-def _valid():
-    return Check("returns settings the camera accepts, lookfrom outside every ball", 1, check_valid)
+def _valid(ground: bool = True):
+    name = "returns settings the camera accepts, lookfrom outside every ball"
+    if ground:
+        return Check(name, 1, check_valid)
+    return Check(name, 1, lambda fn: check_valid(fn, ground=False))  # the ground has its check
 
 
 QUESTIONS = (
@@ -246,25 +291,39 @@ QUESTIONS = (
         (
             _valid(),
             Check("the metal ball is entirely inside the image", 1, check_metal_in_view),
-            Check("it fills 80% (within 3%) of the image height", 2, check_metal_80),
+            Check("it fills 77% to 83% of the image height", 2, check_metal_80),
         ),
-        (RADIANS,),
+        (
+            Mistake(
+                "the angle scaled, not its tangent",
+                "the ball's height on the screen grows as the tangent of half the angle it spans, "
+                "not as the angle itself: scaling the angle by 1 / 0.8 is nearly right for a "
+                "far ball and wrong for a near one.",
+                vfov_from_angle,
+            ),
+            RADIANS,
+        ),
     ),
     Question(
         EXERCISE,
         "upside_down",
         "Practice: turn the picture upside down with vup",
         (
-            _valid(),
+            _valid(ground=False),
             Check("the blue ball is in the picture", 1, check_blue_in_view),
-            Check("the world's up points down the picture", 2, check_upside_down),
+            Check(
+                "the picture is upside down: turned 180 degrees, give or take 10",
+                2,
+                check_upside_down,
+            ),
             Check("the camera stays above the ground", 1, check_above_ground),
         ),
         (
             Mistake(
                 "camera below the ground",
-                "the camera went below the ground to look up: keep it where it is and turn the "
-                "picture with vup = (0, -1, 0).",
+                "the camera went below the ground to look up at the scene. Keep it above the "
+                "ground and turn the picture instead: which setting says where up is in the "
+                "picture?",
                 camera_below_ground,
             ),
             RADIANS,

@@ -11,9 +11,12 @@ import numpy as np
 from .core import Check, Failure, Mistake, Question, memo, run_seed
 from .ex01_camera_basis import reference as basis
 from .ex04_get_ray import probe_camera
-from .probe import attempt, close, expect_close, fmt, parts, vec
+from .probe import attempt, close, differ_number, expect_vector, fmt, num, parts, vec
 from .rayprobe import (
+    ACROSS,
+    DOWN,
     SAMPLES,
+    dependence_symptom,
     expect_deterministic,
     inside_pixel,
     many_rays,
@@ -21,6 +24,7 @@ from .rayprobe import (
     offsets,
     probe_keys,
     ray_parts,
+    uniform_symptom,
 )
 
 EXERCISE = "06-defocus-blur"
@@ -43,28 +47,29 @@ def check_disk_shape(fn):
     _disk(fn)
 
 
+LENS = "for defocus_angle 10 at focus_dist 3.4"
+
+
 def check_disk_radius(fn):
     a, b = _disk(fn)
     want = 3.4 * math.tan(math.radians(5.0))
     for name, d in (("defocus_disk_u", a), ("defocus_disk_v", b)):
         if not close(np.linalg.norm(d), want):
-            raise Failure(
-                f"defocus_angle 10 at focus_dist 3.4: {name} should be {want:.5f} long (the "
-                f"disk's radius), got {np.linalg.norm(d):.5f}"
-            )
+            raise Failure(differ_number(np.linalg.norm(d), want, f"the length of {name}", LENS))
 
 
 def check_disk_axes(fn):
     a, b = _disk(fn)
     want_a, want_b = reference_disk(U, V, 3.4, 10.0)
-    expect_close(a, want_a, "defocus_disk_u (along u)")
-    expect_close(b, want_b, "defocus_disk_v (along v)")
+    expect_vector(a, want_a, "defocus_disk_u", "u", LENS)
+    expect_vector(b, want_b, "defocus_disk_v", "v", LENS)
 
 
 def check_disk_zero(fn):
     a, b = _disk(fn, defocus_angle=0.0)
     if not (close(a, np.zeros(3)) and close(b, np.zeros(3))):
-        raise Failure("defocus_angle 0 (a pinhole) should give a disk of radius 0")
+        size = max(np.linalg.norm(a), np.linalg.norm(b))
+        raise Failure(f"defocus_angle 0 (a pinhole) gives a disk {num(size)} units across, not 0")
 
 
 def check_disk_random(fn):
@@ -74,7 +79,7 @@ def check_disk_random(fn):
         fd, angle = float(rng.uniform(0.2, 20)), float(rng.uniform(0, 60))
         got = _disk(fn, u, v, fd, angle)
         for g, want, name in zip(got, reference_disk(u, v, fd, angle), "uv"):
-            expect_close(g, want, f"defocus_disk_{name}")
+            expect_vector(g, want, f"defocus_disk_{name}", name, "for another lens")
 
 
 def _radius_is(fn, value):
@@ -124,35 +129,53 @@ def check_lens_shape(fn):
     ray_parts(fn(lens_camera(), jax.random.key(62), 2, 1))
 
 
-def check_lens_origin(fn):
-    camera = lens_camera()
-    _, _, disk, off = _lens_rays(fn, camera, 2, 1, 63)
-    if np.any(np.abs(off) > 1e-4):
-        raise Failure(
-            "ray origins should lie on the lens: the plane through center spanned by u and v"
+def lens_symptom(disk, off) -> str | None:
+    """What keeps the ray origins from lying on the defocus disk, measured, or None."""
+    worst = float(np.max(np.abs(off)))
+    if worst > 1e-4:
+        return (
+            f"the ray origins are up to {num(worst)} units off the lens plane (the plane through "
+            "the camera centre spanned by u and v)"
         )
     r = np.hypot(disk[:, 0], disk[:, 1])
     if np.any(r > 1 + 1e-4):
-        raise Failure(
-            f"ray origins should stay inside the defocus disk; one is {r.max():.2f} radii from the centre"
+        return (
+            f"some ray origins lie outside the defocus disk, up to {num(r.max())} disk radii "
+            "from its centre"
         )
     if r.max() < 0.5:
-        raise Failure("ray origins should spread over the defocus disk; they stay near the centre")
+        return (
+            f"the ray origins stay within {num(r.max())} disk radii of the centre: they do not "
+            "spread over the defocus disk"
+        )
+    return None
+
+
+def check_lens_origin(fn):
+    _, _, disk, off = _lens_rays(fn, lens_camera(), 2, 1, 63)
+    symptom = lens_symptom(disk, off)
+    if symptom:
+        raise Failure(symptom)
 
 
 def check_lens_uniform(fn):
-    _, _, disk, _ = _lens_rays(fn, lens_camera(), 2, 1, 63)
+    _, _, disk, off = _lens_rays(fn, lens_camera(), 2, 1, 63)
+    if lens_symptom(disk, off):
+        raise Failure("not judged: the ray origins are not on the defocus disk (see above)")
     r2 = np.sum(disk**2, -1)
     inner = np.mean(r2 < 0.25)  # a quarter of a uniform disk's area lies within half its radius
     mean = disk.mean(axis=0)
     n = len(r2)
     # Within half the radius: a Bernoulli(1/4) fraction; a coordinate: standard deviation 1/2.
-    if abs(inner - 0.25) > mean_tolerance(0.75**0.5 / 2, n) or np.any(
-        np.abs(mean) > mean_tolerance(0.5, n)
-    ):
+    if abs(inner - 0.25) > mean_tolerance(0.75**0.5 / 2, n):
         raise Failure(
-            f"ray origins should be uniform over the disk: {inner:.0%} lie within half the radius "
-            f"(uniform: 25%), their mean is {fmt(mean)} radii from the centre"
+            f"{inner:.0%} of the ray origins lie within half the disk's radius of its centre; "
+            "that is a quarter of the disk's area, so uniform points put 25% there"
+        )
+    if np.any(np.abs(mean) > mean_tolerance(0.5, n)):
+        raise Failure(
+            f"the ray origins are off-centre on the disk: their mean is {fmt(mean)} disk radii "
+            "from its centre (along u, along v)"
         )
 
 
@@ -162,18 +185,44 @@ def check_lens_focus(fn):
         origin, direction, _, _ = _lens_rays(fn, camera, i, j, 63 if i == 2 else 65 + i)
         dx, dy = offsets(camera, origin, direction, i, j)
         if not inside_pixel(dx, dy):
+            bad = ~((np.abs(dx) <= 0.501) & (np.abs(dy) <= 0.501))
             raise Failure(
-                f"rays for pixel (i={i}, j={j}) should cross the focus plane inside that pixel, "
-                "whichever point of the disk they start from"
+                f"{np.mean(bad):.0%} of the rays for pixel (i={i}, j={j}) cross the focus plane "
+                "outside that pixel"
             )
+
+
+def check_lens_jitter(fn):
+    camera = lens_camera()
+    origin, direction, _, _ = _lens_rays(fn, camera, 2, 1, 63)
+    dx, dy = offsets(camera, origin, direction, 2, 1)
+    if not inside_pixel(dx, dy):
+        raise Failure("not judged: the rays miss their pixel (see above)")
+    for what, d, ends in (("the jitter across", dx, ACROSS), ("the jitter down", dy, DOWN)):
+        symptom = uniform_symptom(d, -0.5, 0.5, f"{what} (in pixels)", ends)
+        if symptom:
+            raise Failure(f"where the rays cross the focus plane, {symptom}")
+
+
+def check_lens_independent(fn):
+    camera = lens_camera()
+    origin, direction, disk, off = _lens_rays(fn, camera, 2, 1, 63)
+    dx, dy = offsets(camera, origin, direction, 2, 1)
+    if not inside_pixel(dx, dy) or lens_symptom(disk, off):
+        raise Failure("not judged: the rays miss their pixel or the disk (see above)")
+    if np.ptp(dx) < 1e-6 or np.ptp(disk[:, 0]) < 1e-6:
+        raise Failure("not judged: the jitter or the lens point never varies (see above)")
+    symptom = dependence_symptom(np.stack([dx, dy], -1), disk)
+    if symptom:
+        raise Failure(symptom)
 
 
 def check_lens_keys(fn):
     camera = lens_camera()
     expect_deterministic(
         lambda k: ray_parts(fn(camera, k, 3, 3))[0], 67,
-        "the same key should give the same ray",
-        "two different keys gave the same ray origin",
+        "the same key gave two different rays: is there random state outside the key?",
+        "two different keys gave the same ray origin: the lens point does not come from the key",
     )  # fmt: skip
 
 
@@ -186,7 +235,7 @@ def check_lens_other_camera(fn):
         lookat=(0.0, 0.5, 0.0), vfov=float(rng.uniform(30, 90)),
         defocus_angle=float(rng.uniform(5, 40)), focus_dist=float(rng.uniform(2, 8)),
     )  # fmt: skip
-    origin, direction, disk, _ = _lens_rays(fn, camera, i, j, run_seed(), count=500)
+    origin, direction, disk, _ = _lens_rays(fn, camera, i, j, run_seed())
     dx, dy = offsets(camera, origin, direction, i, j)
     if not inside_pixel(dx, dy) or np.max(np.hypot(*disk.T)) > 1 + 1e-4:
         raise Failure("wrong rays for another camera")
@@ -213,14 +262,29 @@ def aimed_from_center(fn):
     return np.max(np.hypot(*disk.T)) > 0.5 and inside_pixel(dx, dy)
 
 
+def lens_follows_jitter(fn):
+    got = _lens_sample(fn)
+    if got is None or not _on_lens_plane(got):
+        return False
+    camera, (origin, direction, disk, _) = got
+    dx, dy = offsets(camera, origin, direction, 2, 1)
+    if not inside_pixel(dx, dy) or np.ptp(dx) < 1e-6 or np.ptp(disk[:, 0]) < 1e-6:
+        return False
+    return dependence_symptom(np.stack([dx, dy], -1), disk) is not None
+
+
 def starts_at_center(fn):
     got = _lens_sample(fn)
     return got is not None and np.max(np.hypot(*got[1][2].T)) < 1e-6
 
 
+def _on_lens_plane(got) -> bool:
+    return bool(np.max(np.abs(got[1][3])) <= 1e-4)
+
+
 def disk_from_square(fn):
     got = _lens_sample(fn)
-    if got is None:
+    if got is None or not _on_lens_plane(got):
         return False
     disk = got[1][2]
     return np.max(np.abs(disk)) <= 1 + 1e-4 and np.max(np.hypot(*disk.T)) > 1.05
@@ -228,7 +292,7 @@ def disk_from_square(fn):
 
 def disk_not_uniform(fn):
     got = _lens_sample(fn)
-    if got is None:
+    if got is None or not _on_lens_plane(got):
         return False
     r2 = np.sum(got[1][2] ** 2, -1)
     return bool(np.max(r2) <= 1 + 1e-4 and np.mean(r2 < 0.25) > 0.38)
@@ -241,7 +305,7 @@ QUESTIONS = (
         "The defocus disk",
         (
             Check("returns two 3-vectors (defocus_disk_u, defocus_disk_v)", 1, check_disk_shape),
-            Check("the disk's radius is focus_dist * tan(defocus_angle / 2)", 2, check_disk_radius),
+            Check("the disk's radius matches defocus_angle and focus_dist", 2, check_disk_radius),
             Check("the disk lies along u and v", 1, check_disk_axes),
             Check("defocus_angle 0 gives a pinhole", 1, check_disk_zero),
             Check("10 random lenses", 1, check_disk_random, hidden=True),
@@ -249,24 +313,26 @@ QUESTIONS = (
         (
             Mistake(
                 "degrees used as radians",
-                "defocus_angle is in degrees but tan() takes radians: convert it first.",
+                "defocus_angle is in degrees, but the tangent takes its angle in radians: "
+                "convert the angle first.",
                 disk_degrees,
             ),
             Mistake(
                 "tan(theta) instead of tan(theta/2)",
-                "defocus_angle is the cone's whole angle at the focus plane; the radius uses half "
-                "of it, tan(defocus_angle / 2).",
+                "defocus_angle is the cone's whole angle at its apex on the focus plane; the "
+                "right triangle from the apex to the disk's edge has only half of it.",
                 disk_full_angle,
             ),
             Mistake(
                 "diameter instead of radius",
-                "the vectors are twice too long: defocus_disk_u is the disk's radius times u.",
+                "the vectors are twice too long: each reaches from the disk's centre to its edge, "
+                "the radius, not across it.",
                 disk_diameter,
             ),
             Mistake(
                 "focus_dist ignored",
-                "the cone's apex is on the focus plane, focus_dist away: the radius is "
-                "focus_dist * tan(defocus_angle / 2).",
+                "the disk does not grow with focus_dist: the cone's apex is on the focus plane, "
+                "focus_dist away, so the same angle makes a wider disk for a farther plane.",
                 disk_no_focus,
             ),
         ),
@@ -280,34 +346,43 @@ QUESTIONS = (
             Check("rays start on the defocus disk", 2, check_lens_origin),
             Check("ray origins are uniform over the disk", 1, check_lens_uniform),
             Check("every ray still crosses the focus plane inside its pixel", 2, check_lens_focus),
+            Check("the rays spread uniformly over the pixel", 1, check_lens_jitter),
+            Check("the lens point is independent of the pixel jitter", 1, check_lens_independent),
             Check("the same key gives the same ray, another key another", 1, check_lens_keys),
             Check("another camera and lens", 1, check_lens_other_camera, hidden=True),
         ),
         (
             Mistake(
                 "aimed from the camera centre",
-                "the ray starts on the disk but is aimed as if it started at the camera centre: "
-                "its direction must be pixel_sample - ray_origin, so every ray of a pixel meets "
-                "at the same point of the focus plane.",
+                "the ray starts on the disk but is aimed as if it started at the camera centre, "
+                "so the rays of a pixel miss it on the focus plane: aim each ray from where it "
+                "starts.",
                 aimed_from_center,
             ),
             Mistake(
                 "ray starts at the centre",
-                "every ray starts at the camera centre, so nothing blurs: start it at "
-                "center + p[0] * defocus_disk_u + p[1] * defocus_disk_v, p random in the unit disk.",
+                "every ray starts at the camera centre, so nothing blurs: the rays must start at "
+                "random points of the defocus disk, spanned by the two disk vectors.",
                 starts_at_center,
             ),
             Mistake(
                 "square instead of disk",
-                "the lens points fill a square: p must be random in the unit disk (reject points "
-                "with length >= 1, or use sqrt of a uniform radius).",
+                "the lens points fill a square, past the disk's edge: a point of the unit disk "
+                "is never 1 or more from its centre.",
                 disk_from_square,
             ),
             Mistake(
                 "disk not uniform",
-                "the lens points crowd the centre: a uniform radius r gives too many small r; "
-                "use r = sqrt(uniform), or rejection sampling.",
+                "the lens points crowd the disk's centre: a radius drawn uniformly puts as many "
+                "points on the small inner rings as on the large outer ones. How should the "
+                "radius be drawn so that equal areas get equal numbers of points?",
                 disk_not_uniform,
+            ),
+            Mistake(
+                "lens point follows the jitter",
+                "the lens point and the pixel jitter come from the same random numbers, so each "
+                "jitter always goes with the same lens point: draw them from separate keys.",
+                lens_follows_jitter,
             ),
         ),
     ),

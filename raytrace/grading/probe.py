@@ -36,7 +36,7 @@ def number(x, name: str = "the result") -> float:
     if a.shape != ():
         raise Failure(f"{name} should be one number, got shape {a.shape}")
     if not math.isfinite(float(a)):
-        raise Failure(f"{name} is {float(a)}")
+        raise Failure(f"{name} is {num(a)}")
     return float(a)
 
 
@@ -48,10 +48,89 @@ def parts(x, count: int, what: str) -> tuple:
     return tuple(x)
 
 
+def num(x) -> str:
+    """A number as a student writes it: ``3``, ``-0.25``, ``1.235e+04`` (never ``np.float64(3.0)``)."""
+    x = float(x)
+    if not math.isfinite(x):
+        return str(x)
+    text = f"{x + 0.0:.4g}"  # + 0.0: no "-0"
+    return "0" if text == "-0" else text
+
+
 def fmt(a) -> str:
-    return np.array2string(
-        np.asarray(a, np.float64), precision=4, suppress_small=True, separator=", "
-    )
+    """Numbers, vectors and nested sequences of them as plain text: ``(-2, 2, 1)``; anything else
+    by its type's name. Every message that shows a value goes through here."""
+    if isinstance(a, str):
+        return repr(a)
+    if isinstance(a, (bool, np.bool_)):
+        return str(bool(a))
+    try:
+        arr = np.asarray(a, np.float64)
+    except (TypeError, ValueError):
+        return type(a).__name__
+    if arr.ndim == 0:
+        return num(arr)
+    if arr.size > 12:
+        return f"an array of shape {arr.shape}"
+    if arr.ndim == 1:
+        return "(" + ", ".join(num(x) for x in arr) + ")"
+    return "(" + ", ".join(fmt(row) for row in arr) + ")"
+
+
+def ordinal(n: int) -> str:
+    return {1: "first", 2: "second", 3: "third"}.get(n, f"{n}th")
+
+
+def times(ratio: float) -> str:
+    """``ratio`` in words: "2 times too large", "half as large", "4.3% too small"."""
+    if not math.isfinite(ratio):
+        return f"{num(ratio)} times what it should be"
+    for k, name in ((2, "twice"), (3, "3 times"), (4, "4 times"), (10, "10 times")):
+        if abs(ratio - k) < 1e-3 * k:
+            return f"{name} as large as it should be"
+        if abs(ratio - 1 / k) < 1e-3 / k:
+            return f"{'half' if k == 2 else f'1/{k}'} as large as it should be"
+    if ratio < 0:
+        return f"{num(-ratio)} times as large as it should be, and of the wrong sign"
+    if 0.5 < ratio < 2:
+        return f"{abs(ratio - 1):.1%} too {'large' if ratio > 1 else 'small'}"
+    return f"{num(ratio)} times what it should be"
+
+
+def differ_number(got: float, want: float, name: str, where: str = "") -> str:
+    """What is wrong with the number ``got``, as a measured symptom (never the expected value)."""
+    at = f" {where}" if where else ""
+    if want == 0:
+        return f"{name}{at} should be 0; it is {num(got)}"
+    if got == 0:
+        return f"{name}{at} is 0"
+    return f"{name}{at} is {times(got / want)}"
+
+
+def differ_vector(got, want, name: str, meaning: str, where: str = "") -> str:
+    """What is wrong with the vector ``got``: its direction against ``meaning`` ("the camera's
+    right") and its length, measured; the expected vector itself is never shown."""
+    got, want = np.asarray(got, np.float64), np.asarray(want, np.float64)
+    at = f" {where}" if where else ""
+    lg, lw = float(np.linalg.norm(got)), float(np.linalg.norm(want))
+    if lw == 0:
+        return f"{name}{at} should be the zero vector; it is {num(lg)} long"
+    if lg == 0:
+        return f"{name}{at} is the zero vector; it should point along {meaning}"
+    angle = math.degrees(math.acos(max(-1.0, min(1.0, float(got @ want) / (lg * lw)))))
+    if angle < 0.05:
+        if abs(lw - 1) < 1e-9:
+            return f"{name}{at} points along {meaning} but is {num(lg)} long, not a unit vector"
+        return f"{name}{at} points along {meaning} but its length is {times(lg / lw)}"
+    if angle > 179.95:
+        return f"{name}{at} points the opposite way to {meaning}"
+    return f"{name}{at} is {angle:.1f} degrees away from {meaning}"
+
+
+def expect_vector(got, want, name: str, meaning: str, where: str = "", rtol: float = RTOL):
+    """A Failure saying what is wrong with ``got`` unless it is close to ``want``."""
+    if not close(got, want, rtol):
+        raise Failure(differ_vector(got, want, name, meaning, where))
 
 
 def close(a, b, rtol: float = RTOL, atol: float | None = None) -> bool:
@@ -60,11 +139,6 @@ def close(a, b, rtol: float = RTOL, atol: float | None = None) -> bool:
         return False
     scale = max(1.0, float(np.max(np.abs(b), initial=0.0)))
     return bool(np.allclose(a, b, rtol=rtol, atol=rtol * scale if atol is None else atol))
-
-
-def expect_close(got, want, name: str, rtol: float = RTOL, atol: float | None = None) -> None:
-    if not close(got, want, rtol, atol):
-        raise Failure(f"{name}: expected {fmt(want)}, got {fmt(got)}")
 
 
 def unit_vector(v) -> np.ndarray:

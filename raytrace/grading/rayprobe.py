@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import numpy as np
 
 from .core import Failure
-from .probe import vec
+from .probe import num, ordinal, vec
 
 SAMPLES = 2000  # rays per statistical check: the mean jitter is then known to about 0.006 pixel
 
@@ -30,7 +32,9 @@ def ray_parts(ray, name: str = "the ray"):
     return origin, direction
 
 
+@functools.lru_cache(maxsize=256)
 def probe_keys(count: int, seed: int) -> jax.Array:
+    """``count`` keys from ``seed`` (made once per process: key arrays are immutable)."""
     return jax.random.split(jax.random.key(seed), count)
 
 
@@ -102,3 +106,106 @@ def mean_tolerance(sd: float, count: int, sigmas: float = 5.0) -> float:
 
 
 CHI2_LIMIT_9DOF = 50.0  # chance of a correct sampler exceeding it: about 1e-7
+ACROSS, DOWN = ("left", "right"), ("top", "bottom")  # the ends of a pixel, across and down
+
+
+def _tenth(k: int, bins: int, ends: tuple[str, str]) -> str:
+    if k == 0:
+        return f"{ends[0]} tenth"
+    if k == bins - 1:
+        return f"{ends[1]} tenth"
+    return f"{ordinal(k + 1)} tenth from the {ends[0]}"
+
+
+def uniform_symptom(x, low: float, high: float, what: str, ends=ACROSS, slack: float = 1e-3):
+    """What keeps ``x`` from being uniform over ``[low, high)``, in words ("the jitter across
+    never goes below 0", "never falls in the left tenth of the pixel"), or None when it is.
+
+    A correct sampler is flagged about once in ten million runs (chi-square over ten bins beyond
+    50, a mean 5 standard errors off)."""
+    x = np.asarray(x, np.float64).ravel()
+    if not np.all(np.isfinite(x)):
+        return f"{what} is not a finite number for some rays"
+    width = high - low
+    lo, hi = float(x.min()), float(x.max())
+    if hi - lo < 1e-6 * width:
+        return f"{what} is always {num(lo)}: nothing varies"
+    out = []
+    if lo < low - slack * width:
+        out.append(f"goes as low as {num(lo)}")
+    elif lo > low + 0.1 * width:
+        out.append(f"never goes below {num(lo)}")
+    if hi > high + slack * width:
+        out.append(f"goes as high as {num(hi)}")
+    elif hi < high - 0.1 * width:
+        out.append(f"never goes above {num(hi)}")
+    if out:
+        return f"{what} {' and '.join(out)}, where it should span {num(low)} to {num(high)}"
+    mid, sd = (low + high) / 2, width / 12**0.5
+    mean = float(x.mean())
+    if abs(mean - mid) > mean_tolerance(sd, len(x)):
+        side = ends[1] if mean > mid else ends[0]
+        return (
+            f"{what} is off-centre: it averages {num(mean)}, towards the {side}, where the "
+            f"middle is {num(mid)}"
+        )
+    bins = 10
+    counts, _ = np.histogram(x, bins=bins, range=(low, high))
+    expected = len(x) / bins
+    if np.sum((counts - expected) ** 2) / expected > CHI2_LIMIT_9DOF:
+        k = int(np.argmax(np.abs(counts - expected)))
+        where = _tenth(k, bins, ends)
+        if counts[k] == 0:
+            return f"{what} never falls in the {where}"
+        share = counts[k] / len(x)
+        return f"{share:.0%} of the values of {what} fall in the {where} (uniform: 10%)"
+    return None
+
+
+def first_repeat(points, atol: float = 2e-5):
+    """The first pair ``(a, b)``, ``a < b``, of rows of ``points`` ``[n, d]`` that are equal
+    within ``atol``, or None: all pairs are compared, not only against the first row."""
+    p = np.asarray(points, np.float64)
+    same = np.all(np.abs(p[:, None, :] - p[None, :, :]) <= atol, axis=-1)
+    same = np.triu(same, k=1)
+    if not same.any():
+        return None
+    a, b = np.argwhere(same)[0]
+    return int(a), int(b), int(same.sum())
+
+
+LENS_GAP = 128 / (45 * np.pi)  # mean distance of two independent uniform points of the unit disk
+
+
+def dependence_symptom(jitter, lens, count_limit: int = 4000):
+    """Whether the lens points ``[n, 2]`` (in disk radii) depend on the pixel jitter ``[n, 2]``
+    (in pixels): a correlation between any two coordinates, or lens points that follow the
+    jitter (rays whose jitter is nearly the same start close together on the lens). Returns the
+    symptom in words, or None."""
+    jitter, lens = np.asarray(jitter, np.float64), np.asarray(lens, np.float64)
+    n = len(jitter)
+    limit = mean_tolerance(1.0, n)
+    for a, name_a in ((0, "across"), (1, "down")):
+        for b, name_b in ((0, "along u"), (1, "along v")):
+            if np.std(jitter[:, a]) == 0 or np.std(lens[:, b]) == 0:
+                continue
+            r = float(np.corrcoef(jitter[:, a], lens[:, b])[0, 1])
+            if abs(r) > limit:
+                return (
+                    f"the lens point follows the pixel jitter: the jitter {name_a} and the lens "
+                    f"point {name_b} have correlation {r:.2f}, where independent draws have "
+                    "about 0"
+                )
+    from scipy.spatial import cKDTree
+
+    m = min(n, count_limit)
+    _, nearest = cKDTree(jitter[:m]).query(jitter[:m], k=2)
+    gap = float(np.mean(np.linalg.norm(lens[:m] - lens[nearest[:, 1]], axis=-1)))
+    # A mean of m distances (standard deviation about 0.42 radius each) far below LENS_GAP.
+    if gap < LENS_GAP - 10 * 0.42 / m**0.5:
+        return (
+            f"the lens point follows the pixel jitter: rays whose jitter is nearly the same start "
+            f"{num(gap)} disk radii apart on average, where independent draws are about "
+            f"{num(LENS_GAP)} apart"
+        )
+    return None
