@@ -65,9 +65,10 @@ def test_furnace_errors_see_a_darker_ball():
 # --- far small spheres, tiny and huge ones ---------------------------------------------------------
 
 
+@pytest.mark.parametrize("shape", stress.SHAPE_CASES)
 @pytest.mark.parametrize("distance", stress.FAR_DISTANCES)
-def test_far_small_sphere_is_its_closed_form_with_no_stray_pixels(distance):
-    assert_passed(stress.far_small_sphere(distance, QUICK))
+def test_far_small_object_is_its_closed_form_with_no_stray_pixels(distance, shape):
+    assert_passed(stress.far_small_sphere(distance, QUICK, shape=shape))
 
 
 @pytest.mark.parametrize(
@@ -80,8 +81,10 @@ def test_far_small_sphere_is_its_closed_form_with_no_stray_pixels(distance):
         pytest.param(1e5, 1 << 20),
     ],
 )
-def test_bounces_off_a_far_ball_never_reenter_it(distance, rays):
-    assert_passed(stress.far_sphere_reentry(distance, dataclasses.replace(QUICK, rays=rays)))
+@pytest.mark.parametrize("shape", stress.SHAPE_CASES)
+def test_bounces_off_a_far_object_never_reenter_it(distance, rays, shape):
+    size = dataclasses.replace(QUICK, rays=rays)
+    assert_passed(stress.far_sphere_reentry(distance, size, shape=shape))
 
 
 @pytest.mark.parametrize("radius", [1e-4, 1e4])
@@ -323,7 +326,8 @@ def test_stress_command_rejects_unknown_flags(capsys):
 
 def test_large_image_case_picks_its_size_from_the_budget(monkeypatch):
     calls = []
-    monkeypatch.setattr(stress, "peak_mib", lambda w, h, spp: calls.append((w, h, spp)) or 400.0)
+    fake = lambda w, h, spp: calls.append((w, h, spp)) or 400.0
+    monkeypatch.setattr(stress.peak, "peak_mib", fake)
     results = stress.large_image(QUICK)
     assert calls == [(1, 1, 1), (1920, 1080, 1), (1920, 1080, 2)]
     assert all(r.passed for r in results)

@@ -1,0 +1,1 @@
+"""The stress cases, one module per group."""
