@@ -52,9 +52,9 @@ from .scene import builtin_scene as builtin_scene
 from .scene import load_scene as load_scene
 from .scene import save_scene as save_scene
 from .trace import ray_color as ray_color
+from .versions import check_pinned as check_pinned
 from .world import World as World
 from .world import camera_from_settings as camera_from_settings
-from .versions import check_pinned as check_pinned
 from .world import prepare as prepare
 
 __version__ = "0.1.0"

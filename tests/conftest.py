@@ -12,6 +12,9 @@ import pytest
 import raytrace
 
 raytrace.use_all_cpu_cores()  # as the CLI does: the renderer's shards run on every core
+# As the CLI does: kernels compiled by an earlier run (or by the CLI tests' subprocesses) are read
+# back from .jax_cache, not compiled again (test_render's compile counter counts those reads).
+raytrace.enable_compilation_cache()
 jax.config.update("jax_debug_key_reuse", True)
 
 try:

@@ -1,6 +1,6 @@
 """An independent float64 NumPy port of the book's renderer, for statistical comparisons.
 
-It follows ``shared/rtiow-model.md`` literally and shares no code with raytrace: the book's
+It follows ``docs/model.md`` literally and shares no code with raytrace: the book's
 rejection samplers, its quadratic (``h - sqrt(disc)`` first, then ``h + sqrt(disc)``), its
 ``t_min = 0.001``, its unnormalised directions and its recursion (as a loop over a batch of paths).
 It is slow and simple on purpose.

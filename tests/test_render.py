@@ -155,21 +155,28 @@ def test_render_returns_linear_float32_image(key):
 
 
 class _CompileCounter:
-    """Counts XLA backend compilations while active (in-memory cache hits are not counted)."""
+    """Counts the kernels compiled while active: by XLA, or read back from the persistent
+    compilation cache (which the tests keep on). In-memory cache hits are not counted."""
 
     def __enter__(self):
         self.count = 0
 
-        def listener(event, duration, **kwargs):
+        def compiled(event, duration, **kwargs):
             if event == "/jax/core/compile/backend_compile_duration":
                 self.count += 1
 
-        self._listener = listener
-        jax.monitoring.register_event_duration_secs_listener(listener)
+        def read_back(event, **kwargs):
+            if event == "/jax/compilation_cache/cache_hits":
+                self.count += 1
+
+        self._listeners = compiled, read_back
+        jax.monitoring.register_event_duration_secs_listener(compiled)
+        jax.monitoring.register_event_listener(read_back)
         return self
 
     def __exit__(self, *exc):
-        jax.monitoring.unregister_event_duration_listener(self._listener)
+        jax.monitoring.unregister_event_duration_listener(self._listeners[0])
+        jax.monitoring.unregister_event_listener(self._listeners[1])
 
 
 def test_moving_the_camera_or_recolouring_never_recompiles():
