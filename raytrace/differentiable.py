@@ -39,8 +39,6 @@ scenes near the origin the difference is rounding.
 from __future__ import annotations
 
 import dataclasses
-import functools
-from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -57,7 +55,7 @@ from .ray import Ray
 from .scene import ConstantSky, Scene
 from .sky import Sky, sky_color
 from .trace import Path, camera_path, sample_keys
-from .vec import dot, unit
+from .vec import cross, dot, unit
 from .world import World, distinct_objects
 
 
@@ -333,6 +331,110 @@ def render_differentiable(
     return (total / spp).reshape(height, width, 3)
 
 
+# --- a camera whose edges have a gradient ----------------------------------------------------
+
+
+def _tent(t):
+    """The tent filter ``max(0, 1 - |t|)``: a pixel's weight for a point ``t`` pixels away."""
+    return jnp.maximum(0.0, 1.0 - jnp.abs(t))
+
+
+def _pixel_to_direction(camera: Camera, ab):
+    """The world direction through continuous pixel position ``ab = (a, b)`` (pixel ``(i, j)``'s
+    centre at ``a = i, b = j``)."""
+    return (
+        camera.pixel00_loc
+        + ab[0] * camera.pixel_delta_u
+        + ab[1] * camera.pixel_delta_v
+        - (camera.center)
+    )
+
+
+def _direction_to_pixel(camera: Camera, direction):
+    """Where ``direction`` lands on the image plane, in continuous pixel coordinates."""
+    # Solve a du + b dv + 1 p = s d for (a, b) by Cramer's rule (triple products; the
+    # determinant and the scale s cancel in the ratios).
+    du, dv, p = camera.pixel_delta_u, camera.pixel_delta_v, camera.pixel00_loc - camera.center
+    depth = dot(du, cross(dv, direction))
+    return jnp.stack([dot(direction, cross(dv, p)), dot(du, cross(direction, p))]) / depth
+
+
+def _world_camera(c: CameraParams) -> Camera:
+    """The pinhole camera of ``c`` in world coordinates."""
+    return initialize(
+        image_width=c.image_width, image_height=c.image_height, vfov=c.vfov,
+        lookfrom=c.lookfrom, lookat=c.lookat, vup=c.vup, defocus=False,
+    )  # fmt: skip
+
+
+def render_warped(
+    params: SceneParams, key: jax.Array, samples_per_pixel: int, max_depth: int
+) -> jax.Array:
+    """The image ``[H, W, 3]`` filtered by a tent over each pixel, whose gradient with respect
+    to the camera's *direction and zoom* (``lookat``, ``vup``, ``vfov``) includes the edges.
+
+    Turning or zooming a camera about a fixed ``lookfrom`` moves no ray relative to the scene:
+    the same rays land on other pixels. So the rays are drawn from the camera with its
+    gradient stopped (one jittered ray per pixel-sized cell ``x'``, direction ``d``), traced
+    with no camera gradient at all, and each is splatted onto the pixels ``c`` near where ``d``
+    falls in the live camera, ``x = H(x')`` (a homography), with weight
+    ``k(x - c) |det dH/dx'|`` (``k`` the tent). The weights move continuously as the camera
+    turns, edges and all. This is
+    reparameterisation (Loubet et al. 2019) for the one motion that needs no knowledge of the
+    scene; moving ``lookfrom`` (parallax) or the balls would need the general method, so here
+    their gradients are the per-sample ones of ``render_differentiable``. Needs no defocus.
+    """
+    spp, depth = _counts(samples_per_pixel, max_depth)
+    if params.camera.defocus:
+        raise ValueError("render_warped: a camera with defocus moves its rays; use defocus=False")
+    fixed = dataclasses.replace(params, camera=jax.lax.stop_gradient(params.camera))
+    kernel_camera, world = camera_and_world(fixed)  # the world's floats keep their gradients
+    c = params.camera
+    live, still = _world_camera(params.camera), _world_camera(fixed.camera)
+    width, height = c.image_width, c.image_height
+    # Sample cells cover the image and a border one pixel wide: a pixel's tent reaches that far.
+    cells_w, cells_h = width + 2, height + 2
+    cell = jnp.arange(cells_w * cells_h, dtype=jnp.int32)
+
+    def warp(ab):
+        return _direction_to_pixel(live, _pixel_to_direction(still, ab))
+
+    def one_sample(cell, sample):
+        k_camera, k_path = sample_keys(key, cell, sample)
+        jitter = jax.random.uniform(k_camera, (2,), world.dtype) - 0.5
+        ab = jnp.stack([cell % cells_w - 1, cell // cells_w - 1]).astype(world.dtype) + jitter
+        direction = (
+            kernel_camera.pixel00_loc
+            + ab[0] * kernel_camera.pixel_delta_u
+            + ab[1] * kernel_camera.pixel_delta_v
+            - kernel_camera.center
+        )
+        radiance = ray_color_fixed(world, k_path, Ray(kernel_camera.center, direction), depth)
+        moved = warp(ab)
+        jacobian = jnp.abs(jnp.linalg.det(jax.jacfwd(warp)(ab)))
+        # Splat onto the four pixels whose tents cover the moved point: their weights sum to 1,
+        # so where the picture is flat the camera's gradient cancels exactly.
+        corner = jnp.floor(jax.lax.stop_gradient(moved)).astype(jnp.int32)
+        i = corner[0] + jnp.array([0, 1, 0, 1])
+        j = corner[1] + jnp.array([0, 0, 1, 1])
+        weight = _tent(moved[0] - i) * _tent(moved[1] - j) * jacobian
+        inside = (i >= 0) & (i < width) & (j >= 0) & (j < height)
+        target = jnp.where(inside, j * width + i, width * height)  # outside: dropped
+        return target, weight[:, None] * radiance
+
+    def add_sample(total, sample):
+        target, contribution = jax.vmap(one_sample, in_axes=(0, None))(cell, sample)
+        total = total.at[target.reshape(-1)].add(contribution.reshape(-1, 3), mode="drop")
+        return total, None
+
+    total, _ = jax.lax.scan(
+        jax.checkpoint(add_sample),
+        jnp.zeros((width * height, 3), world.dtype),
+        jnp.arange(spp, dtype=jnp.int32),
+    )
+    return (total / spp).reshape(height, width, 3)
+
+
 def _counts(spp, depth) -> tuple[int, int]:
     for name, value in (("samples_per_pixel", spp), ("max_depth", depth)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -379,121 +481,18 @@ def gradient_memory(
     )
 
 
-# --- fitting ----------------------------------------------------------------------------------
-
-
-class Adam(NamedTuple):
-    """Adam's state (Kingma and Ba): first and second moment estimates, and the step count."""
-
-    m: object  # a pytree like the parameters
-    v: object
-    count: jax.Array
-
-
-def adam_step(grads, state: Adam | None, params, learning_rate, b1=0.9, b2=0.999, eps=1e-8):
-    """One Adam update of ``params`` by ``grads`` (pytrees alike; ``state`` None to start):
-    ``(new_params, new_state)``. ``learning_rate`` is the largest step per parameter."""
-    if state is None:
-        zeros = jax.tree.map(jnp.zeros_like, params)
-        state = Adam(zeros, zeros, jnp.int32(0))
-    count = state.count + 1
-    m = jax.tree.map(lambda m, g: b1 * m + (1 - b1) * g, state.m, grads)
-    v = jax.tree.map(lambda v, g: b2 * v + (1 - b2) * g * g, state.v, grads)
-    c1, c2 = 1 - b1**count, 1 - b2**count
-    new = jax.tree.map(
-        lambda p, m, v, lr: p - lr * (m / c1) / (jnp.sqrt(v / c2) + eps),
-        params,
-        m,
-        v,
-        learning_rate,
-    )
-    return new, Adam(m, v, count)
-
-
-class Fit(NamedTuple):
-    """What ``fit`` found: the fitted ``params``, and the loss before each step ``[steps]``."""
-
-    params: SceneParams
-    losses: np.ndarray
-
-
-def mse(image: jax.Array, target: jax.Array) -> jax.Array:
-    """The mean squared difference of two linear images."""
-    return jnp.mean((image - target) ** 2)
-
-
-def fit(
-    params: SceneParams,
-    target: jax.Array,
-    key: jax.Array,
-    *,
-    learning_rate: dict[str, float],
-    steps: int,
-    samples_per_pixel: int = 4,
-    max_depth: int = 4,
-    loss: Callable[[jax.Array, jax.Array], jax.Array] = mse,
-    project: Callable[[dict], dict] | None = None,
-) -> Fit:
-    """Gradient descent (Adam) on the parameters ``learning_rate`` names (dotted names, each
-    with its largest step per iteration, in its own units) until ``render_differentiable``'s
-    image matches ``target`` under ``loss`` (default ``mse``); every other float stays fixed.
-
-    Every step renders with the same ``key`` (common random numbers: the loss is then a fixed
-    function of the parameters, zero where they equal those that rendered ``target`` with that
-    key). ``project`` maps ``{name: array}`` back into the valid range after each step (e.g.
-    albedos into [0, 1]). One step compiles once; the rest reuse it.
-    """
-    names = tuple(learning_rate)
-    if not names:
-        raise ValueError("learning_rate: name at least one parameter to fit")
-    for name in names:
-        params.get(name)  # a clear error for a bad name
-        rate = learning_rate[name]
-        if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0):
-            raise ValueError(f"learning_rate[{name!r}]: must be a number > 0, got {rate!r}")
-    _counts(steps, 1)
-    step = _fit_step(samples_per_pixel, max_depth, loss, project)
-    free = {name: params.get(name) for name in names}
-    zeros = jax.tree.map(jnp.zeros_like, free)
-    state = Adam(zeros, zeros, jnp.int32(0))
-    rates = {name: jnp.float32(learning_rate[name]) for name in names}
-    losses = []
-    for _ in range(int(steps)):
-        value, free, state = step(free, state, params, target, key, rates)
-        losses.append(float(value))
-    return Fit(params.replace(**free), np.asarray(losses))
-
-
-@functools.lru_cache(maxsize=16)
-def _fit_step(spp, depth, loss, project):
-    def objective(free, params, target, key):
-        return loss(render_differentiable(params.replace(**free), key, spp, depth), target)
-
-    @jax.jit
-    def step(free, state, params, target, key, rates):
-        value, grads = jax.value_and_grad(objective)(free, params, target, key)
-        free, state = adam_step(grads, state, free, rates)
-        return value, (free if project is None else project(free)), state
-
-    return step
-
-
 __all__ = [
     "CAMERA_FIELDS",
-    "Adam",
     "CameraParams",
-    "Fit",
     "GradientMemory",
     "SceneParams",
     "SkyParams",
-    "adam_step",
     "bounce_differentiable",
     "camera_and_world",
-    "fit",
     "fresnel_weight",
     "gradient_memory",
-    "mse",
     "ray_color_fixed",
     "render_differentiable",
+    "render_warped",
     "scene_params",
 ]
