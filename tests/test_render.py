@@ -154,29 +154,37 @@ def test_render_returns_linear_float32_image(key):
     chex.assert_tree_all_finite(image)
 
 
+_COUNTERS: list = []  # the _CompileCounters now active
+
+
+def _on_duration(event, duration, **kwargs):
+    if event == "/jax/core/compile/backend_compile_duration":
+        for counter in _COUNTERS:
+            counter.count += 1
+
+
+def _on_event(event, **kwargs):
+    if event == "/jax/compilation_cache/cache_hits":
+        for counter in _COUNTERS:
+            counter.count += 1
+
+
+# Registered once: jax.monitoring can unregister a listener only from JAX 0.8.1 on.
+jax.monitoring.register_event_duration_secs_listener(_on_duration)
+jax.monitoring.register_event_listener(_on_event)
+
+
 class _CompileCounter:
     """Counts the kernels compiled while active: by XLA, or read back from the persistent
     compilation cache (which the tests keep on). In-memory cache hits are not counted."""
 
     def __enter__(self):
         self.count = 0
-
-        def compiled(event, duration, **kwargs):
-            if event == "/jax/core/compile/backend_compile_duration":
-                self.count += 1
-
-        def read_back(event, **kwargs):
-            if event == "/jax/compilation_cache/cache_hits":
-                self.count += 1
-
-        self._listeners = compiled, read_back
-        jax.monitoring.register_event_duration_secs_listener(compiled)
-        jax.monitoring.register_event_listener(read_back)
+        _COUNTERS.append(self)
         return self
 
     def __exit__(self, *exc):
-        jax.monitoring.unregister_event_duration_listener(self._listeners[0])
-        jax.monitoring.unregister_event_listener(self._listeners[1])
+        _COUNTERS.remove(self)
 
 
 def test_moving_the_camera_or_recolouring_never_recompiles():
