@@ -41,8 +41,33 @@ def namespace(exercise: str, edits=()) -> dict:
     return ns
 
 
-def grade(exercise: str, ns: dict) -> dict:
-    return {q.name: run_question(q, ns.get(q.name)) for q in registry.exercise(exercise)}
+def grade(exercise: str, ns: dict, only: str | None = None) -> dict:
+    """Every question of the exercise, or only the question ``only`` (the rest cost time)."""
+    return {
+        q.name: run_question(q, ns.get(q.name))
+        for q in registry.exercise(exercise)
+        if only is None or q.name == only
+    }
+
+
+# What no hint, check name or message may hold: code a student could paste, an expected vector,
+# the repr of a NumPy scalar.
+CODE_LIKE = re.compile(
+    r"\b(cross|unit|sqrt|tan|asin|atan|radians|deg2rad|int|round|max|uniform|normal|split|fold_in)"
+    r"\(|minval|maxval|\bnp\.|\bjnp\.|\bjax\.random|np\.float|float64\(|expected [\[(]"
+    r"|\b\w+ = [^=]|[-+] 0\.5\b|\* -?[uvw]\b|\bsubtract 0\.5"
+    , re.IGNORECASE,
+)  # fmt: skip
+
+
+def first_message(result) -> str:
+    """The first failing check's message: what the student reads first."""
+    return next(c.message for c in result.checks if not c.passed)
+
+
+def assert_no_code(text: str) -> None:
+    found = CODE_LIKE.search(text)
+    assert found is None, f"code-like text {found.group(0)!r} in: {text}"
 
 
 @pytest.mark.parametrize("exercise", list(registry.EXERCISES))
@@ -170,33 +195,218 @@ MISTAKES = [
        ("r, a = jax.random.uniform(key_lens, (2,)) * jnp.array([1.0, 6.283185307])\n"
        "    p = r * jnp.array([jnp.cos(a), jnp.sin(a)])"))],
      "disk not uniform"),
+    ("06-defocus-blur", "defocus_ray",
+     [("random_in_unit_disk(key_lens)", "random_in_unit_disk(key_pixel)")],
+     "lens point follows the jitter"),
+    ("05-practice-camera", "metal_ball_fills_80_percent",
+     [("(1.0, 1.0, 2.0), (1.0, 0.0, -1.0)", "(1.0, 0.3, -0.25), (1.0, 0.0, -1.0)"),
+      ("vfov=2 * math.degrees(math.atan(half_height))",
+       "vfov=2 * math.degrees(math.asin(0.5 / d)) / 0.8")],
+     "the angle scaled, not its tangent"),
 ]  # fmt: skip
+
+# Mistakes no hint names: each must lose points, and the first failing check must say what the
+# function did (the pattern), in words without code. (exercise, question, edits, pattern)
+SYMPTOMS = [
+    ("01-camera-basis", "camera_basis", [("v = jnp.cross(w, u)", "v = vup")],
+     r"v for lookfrom=\(-2, 2, 1\).* is [\d.]+ degrees away from the picture's up"),
+    ("01-camera-basis", "camera_basis", [("jnp.linalg.norm(lookfrom - lookat)", "jnp.linalg.norm(lookfrom)")],
+     r"u for lookfrom=\(0, 0, 0\), lookat=\(0, 0, -1\), vup=\(0, 1, 0\) contains NaN"),
+    ("01-camera-basis", "camera_basis", [("return u, v, w", "return w, v, u")],
+     r"w .* is 90 degrees away from"),
+    ("01-camera-basis", "camera_basis", [("u = jnp.cross(vup, w)", "u = jnp.cross(vup, lookat)")],
+     r"u for .* degrees away from the camera's right"),
+    ("02-field-of-view", "viewport_size", [("h = math.tan(theta / 2)", "h = math.tan(theta / 4)")],
+     r"viewport_height for vfov=90.* is 0.4142 times what it should be"),
+    ("02-field-of-view", "viewport_size",
+     [("viewport_height * (image_width / image_height)", "viewport_height * (image_height / image_width)")],
+     r"the viewport's width over its height is 0\.56"),
+    ("02-field-of-view", "image_height_for",
+     [("max(1, int(image_width / aspect_ratio))", "max(1, image_width / aspect_ratio)")],
+     r"should return a whole number \(an int\), got 225 for"),
+    ("02-field-of-view", "image_height_for",
+     [("int(image_width / aspect_ratio)", "int(image_width * aspect_ratio)")],
+     r"711 rows for image_width=400, aspect_ratio=1.778: that makes the aspect ratio 0.5626"),
+    ("03-viewport-and-pixels", "viewport_vectors", [("viewport_width * u", "viewport_width * v")],
+     r"viewport_u .* degrees away from the camera's right"),
+    ("03-viewport-and-pixels", "viewport_vectors", [("viewport_height * -v", "viewport_height * -u")],
+     r"viewport_v .* is 90 degrees away from the way down the picture"),
+    ("03-viewport-and-pixels", "pixel_grid",
+     [("viewport_upper_left + 0.5 * (pixel_delta_u + pixel_delta_v)",
+       "viewport_upper_left + pixel_delta_u + pixel_delta_v")],
+     r"pixel00_loc is 0.5 pixel right and 0.5 pixel down of the centre of the top-left pixel"),
+    ("03-viewport-and-pixels", "pixel_grid",
+     [("- viewport_u / 2 - viewport_v / 2", "- viewport_u - viewport_v / 2")],
+     r"pixel00_loc is 8 pixel left of the centre"),
+    ("03-viewport-and-pixels", "pixel_grid",
+     [("viewport_u / image_width", "viewport_u / (image_width - 1)")],
+     r"pixel_delta_u for a 16 x 9 image points along viewport_u but its length is 6.7% too large"),
+    ("04-get-ray", "sample_square",
+     [("minval=-0.5, maxval=0.5)", "minval=-0.5, maxval=0.5) * 0.5")],
+     r"the first offset \(across\) never goes below -0.2\d* and never goes above 0.2"),
+    ("04-get-ray", "sample_square",
+     [("jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5)",
+       "jnp.full(2, jax.random.uniform(key, minval=-0.5, maxval=0.5))")],
+     r"the two offsets move together \(correlation 1.00"),
+    ("04-get-ray", "sample_square", [("(2,), minval", "(3,), minval")],
+     r"should have 2 components, got shape \(3,\)"),
+    ("04-get-ray", "sample_square",
+     [("jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5)",
+       "jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5) ** 3 * 4")],
+     r"of the values of the first offset \(across\) fall in the (\w+ tenth from the left)"),
+    ("04-get-ray", "get_ray", [("(j + offset[1])", "(j + 0.0)")],
+     r"rays for pixel \(i=3, j=2\): the jitter down \(in pixels\) is always 0: nothing varies"),
+    ("04-get-ray", "get_ray",
+     [("rt.Ray(camera.center, pixel_sample - camera.center)",
+       "rt.Ray(camera.pixel00_loc, pixel_sample - camera.center)")],
+     r"the ray starts [\d.]+ units away from the camera centre"),
+    ("04-get-ray", "get_ray", [("pixel_sample - camera.center)", "camera.center - pixel_sample)")],
+     r"some rays for pixel \(i=2, j=1\) never reach the viewport"),
+    ("04-get-ray", "get_ray", [("(i + offset[0])", "(int(i) + offset[0])")],
+     r"get_ray fails under jax.jit, where i and j are traced"),
+    ("04-get-ray", "get_ray", [("offset = sample_square(key)", "offset = sample_square(key) + 0.5")],
+     (r"rays for pixel \(i=2, j=1\) cross the viewport outside that pixel: on average at pixel "
+     r"\(2.5, 1.\d+\)")),
+    ("04-get-ray", "camera_rays",
+     [("    per_sample = jax.vmap(",
+       ("    keys = jax.vmap(jax.vmap(lambda n: jax.random.split(jax.random.fold_in(key, n), "
+       "samples_per_pixel)))(rows + columns)\n    per_sample = jax.vmap("))],
+     r"pixels \(i=1, j=0\) and \(i=0, j=1\) got the same jitter in every sample"),
+    ("04-get-ray", "camera_rays",
+     [("jax.random.split(key, (height, width, samples_per_pixel))",
+       "jnp.repeat(jax.random.split(key, (height, 1, samples_per_pixel)), width, axis=1)")],
+     r"pixels \(i=0, j=0\) and \(i=1, j=0\) got the same jitter"),
+    ("04-get-ray", "camera_rays",
+     [("jax.random.split(key, (height, width, samples_per_pixel))",
+       "jnp.repeat(jax.random.split(key, (height, width, 1)), samples_per_pixel, axis=2)")],
+     r"samples 0 and 1 of pixel \(i=0, j=0\) are the same ray"),
+    ("04-get-ray", "camera_rays",
+     [("per_pixel(camera, keys, columns, rows)", "per_pixel(camera, keys, rows, columns)")],
+     (r"ray \[row 0, column 1, sample 0\] crosses the viewport at pixel \([\d.]+, [\d.]+\), "
+     r"outside its own pixel")),
+    ("05-practice-camera", "upside_down", [("vup=(0.0, -1.0, 0.0)", "vup=(0.766, -0.643, 0.0)")],
+     r"the picture is turned 111 degrees anticlockwise; upside down is 180 \(within 10\)"),
+    ("05-practice-camera", "upside_down", [("vup=(0.0, -1.0, 0.0)", "vup=(0.0, 1.0, 0.0)")],
+     r"the picture is the right way up"),
+    ("05-practice-camera", "upside_down",
+     [("lookfrom=(-2.0, 2.0, 1.0), lookat=(0.0, 0.0, -1.0)", "lookfrom=(0.0, 0.0, -1.0), lookat=(-2.0, 2.0, 1.0)")],
+     r"lookfrom \(0, 0, -1\) is inside the blue ball"),
+    ("05-practice-camera", "metal_ball_fills_80_percent", [("math.asin(0.5 / d)", "math.asin(1.0 / d)")],
+     r"the metal ball fills [\d.]+% of the image height, outside 77% to 83%"),
+    ("05-practice-camera", "centre_the_glass_ball",
+     [("lookat=(-1.0, 0.0, -1.0), vfov=30.0", "lookat=(0.0, 0.0, -1.2), vfov=30.0")],
+     r"the glass ball's centre lands at pixel \([\d.]+, [\d.]+\); the image centre is \(200, 112.5\)"),
+    ("05-practice-camera", "frame_all_three_balls", [("lookfrom=(0.0, 2.0, 3.0)", "lookfrom=(0.0, 0.5, 0.2)")],
+     r"the \w+ ball spans x -?\d+\.\.-?\d+, y"),
+    ("06-defocus-blur", "defocus_disk", [("defocus_radius * u, defocus_radius * v", "u, v")],
+     r"the length of defocus_disk_u for defocus_angle 10 at focus_dist 3.4 is"),
+    ("06-defocus-blur", "defocus_disk", [("defocus_radius * u, defocus_radius * v", "defocus_radius * u, defocus_radius * u")],
+     r"defocus_disk_v for defocus_angle 10 at focus_dist 3.4 is 90 degrees away from v"),
+    ("06-defocus-blur", "defocus_ray",
+     [("p = rt.sampling.random_in_unit_disk(key_lens)", "p = offset")],
+     r"76% of the ray origins lie within half the disk's radius"),
+    ("06-defocus-blur", "defocus_ray",
+     [("key_pixel, key_lens = jax.random.split(key)", "key_pixel, key_lens = key, key")],
+     r"the lens point follows the pixel jitter"),
+    ("06-defocus-blur", "defocus_ray",
+     [("offset = jax.random.uniform(key_pixel, (2,), minval=-0.5, maxval=0.5)", "offset = jnp.zeros(2)")],
+     r"where the rays cross the focus plane, the jitter across \(in pixels\) is always 0"),
+    ("06-defocus-blur", "defocus_ray",
+     [("(key_pixel, (2,), minval=-0.5, maxval=0.5)", "(key_pixel, (2,), minval=-0.25, maxval=0.25)")],
+     r"the jitter across \(in pixels\) never goes below -0.2\d* and never goes above 0.2"),
+    ("06-defocus-blur", "defocus_ray",
+     [("(key_pixel, (2,), minval=-0.5, maxval=0.5)", "(key_pixel, (2,), minval=0.0, maxval=1.0)")],
+     r"\d+% of the rays for pixel \(i=2, j=1\) cross the focus plane outside that pixel"),
+    ("06-defocus-blur", "defocus_ray",
+     [("ray_origin = camera.center + p[0]", "ray_origin = camera.center + 0.3 * camera.w + p[0]")],
+     r"the ray origins are up to 0.3 units off the lens plane"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("exercise", "name", "edits", "pattern"), SYMPTOMS,
+    ids=[f"{m[1]}: {m[2][0][1][:40]}" for m in SYMPTOMS],
+)  # fmt: skip
+def test_each_unnamed_mistake_loses_points_and_says_what_it_did(exercise, name, edits, pattern):
+    result = grade(exercise, namespace(exercise, edits), only=name)[name]
+    assert result.points < result.max_points, result.feedback()
+    assert re.search(pattern, first_message(result)), result.feedback()
+    assert_no_code(result.feedback())
+
+
+def test_lens_points_off_the_plane_are_not_called_a_non_uniform_disk():
+    edits = [
+        ("ray_origin = camera.center + p[0]", "ray_origin = camera.center + 0.3 * camera.w + p[0]")
+    ]
+    result = grade("06-defocus-blur", namespace("06-defocus-blur", edits), only="defocus_ray")
+    assert not result["defocus_ray"].mistakes, result["defocus_ray"].feedback()
+
+
+def test_no_hint_or_check_name_holds_code_a_student_could_paste():
+    for q in registry.QUESTIONS.values():
+        assert_no_code(q.title)
+        for check in q.checks:
+            assert_no_code(check.name)
+        for mistake in q.mistakes:
+            assert_no_code(mistake.hint)
+    for bad in ("Use u = unit(cross(vup, w))", "use minval=-0.5", "expected [0.7071, -0., 0.7071]",
+                "got np.float64(3.0)", "Subtract 0.5", "viewport_height * -v"):  # fmt: skip
+        assert CODE_LIKE.search(bad), bad
+
+
+def test_numbers_print_as_a_student_writes_them():
+    import numpy as np
+
+    from raytrace.grading.probe import fmt
+
+    assert fmt(np.float64(3.0)) == "3"
+    assert fmt((np.float64(-2.0), np.float32(0.5), -0.0)) == "(-2, 0.5, 0)"
+    assert fmt(np.array([[1.0, 2.0], [3.0, 4.0]])) == "((1, 2), (3, 4))"
+    assert fmt("x") == "'x'" and fmt(object()) == "object"
 
 
 @pytest.mark.parametrize(
     ("exercise", "name", "edits", "mistake"), MISTAKES, ids=[f"{m[1]}: {m[3]}" for m in MISTAKES]
 )
 def test_each_known_mistake_loses_points_and_gets_its_hint(exercise, name, edits, mistake):
-    result = grade(exercise, namespace(exercise, edits))[name]
+    result = grade(exercise, namespace(exercise, edits), only=name)[name]
     assert result.points < result.max_points, result.feedback()
     assert mistake in result.mistakes, result.feedback()
     assert result.hints[result.mistakes.index(mistake)] in result.feedback()
+    assert_no_code(result.feedback())
+    assert first_message(result), result.feedback()
 
 
 @pytest.mark.parametrize(
-    ("edits", "at_fault"),
-    [([("minval=-0.5, maxval=0.5", "minval=0.0, maxval=1.0")], "sample_square"),
-     ([("(i + offset[0]) * camera.pixel_delta_u", "(j + offset[0]) * camera.pixel_delta_u"),
-       ("(j + offset[1]) * camera.pixel_delta_v", "(i + offset[1]) * camera.pixel_delta_v")], "get_ray")],
+    ("exercise", "edits", "at_fault", "graded_with"),
+    [("04-get-ray", [("minval=-0.5, maxval=0.5", "minval=0.0, maxval=1.0")], "sample_square",
+      {"get_ray": "rays for pixel (i, j) cross the viewport inside that pixel",
+       "camera_rays": "every ray crosses the viewport inside its own pixel"}),
+     ("04-get-ray", [("(i + offset[0]) * camera.pixel_delta_u", "(j + offset[0]) * camera.pixel_delta_u"),
+       ("(j + offset[1]) * camera.pixel_delta_v", "(i + offset[1]) * camera.pixel_delta_v")], "get_ray",
+      {"camera_rays": "every ray crosses the viewport inside its own pixel"}),
+     ("02-field-of-view", [("max(1, int(image_width / aspect_ratio))", "max(1, math.ceil(image_width / aspect_ratio))")],
+      "image_height_for", {"viewport_size": "the width uses the real image ratio"}),
+     ("06-defocus-blur", [("jnp.tan(jnp.deg2rad(defocus_angle) / 2)", "jnp.tan(defocus_angle / 2)")],
+      "defocus_disk", {})],
+    ids=["sample_square", "get_ray", "image_height_for", "defocus_disk"],
 )  # fmt: skip
-def test_one_mistake_costs_one_question(edits, at_fault):
-    """A function that calls an earlier one is graded with a correct version of it."""
-    results = grade("04-get-ray", namespace("04-get-ray", edits))
+def test_one_mistake_costs_one_question(exercise, edits, at_fault, graded_with):
+    """A function that calls an earlier one is graded with a correct version of it, and the
+    feedback says where the student's own helper would have made it fail."""
+    results = grade(exercise, namespace(exercise, edits))
     for name, result in results.items():
         if name == at_fault:
             assert result.points < result.max_points, name
         else:
             assert result.points == result.max_points, result.feedback()
+        if name in graded_with:
+            helpers = " and ".join(registry.question(name).helpers)
+            assert f"checked with a correct {helpers}" in result.note, result.feedback()
+            assert f"would fail '{graded_with[name]}" in result.note, result.feedback()
+        else:
+            assert "checked with a correct" not in result.note, result.feedback()
+        assert_no_code(result.feedback())
 
 
 def test_the_issue_s_named_mistakes_are_all_recognised():
@@ -276,7 +486,41 @@ def defocus_ray(camera, key, i, j):
     d = target - origin
     return rt.Ray(origin, 3.0 * d / jnp.linalg.norm(d))
 """,
+    "upside_down tilted 5 degrees": """
+def upside_down():
+    return dict(lookfrom=(-2.0, 2.0, 1.0), lookat=(0.0, 0.0, -1.0), vup=(0.09, -1.0, 0.0))
+""",
+    "metal_ball_fills_80_percent from far": """
+import math
+def metal_ball_fills_80_percent():
+    lookfrom, lookat = (6.0, 4.0, 5.0), (1.0, 0.0, -1.0)
+    s = 0.5 / math.dist(lookfrom, lookat)
+    return dict(lookfrom=lookfrom, lookat=lookat, vfov=math.degrees(2 * math.atan(s / math.sqrt(1 - s * s) / 0.8)))
+""",
+    "image_height_for by floor division": """
+import math
+def image_height_for(image_width, aspect_ratio):
+    return max(1, math.floor(image_width / aspect_ratio))
+""",
 }
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="plain.encode turns a 0-d array into shape (1,) (np.ascontiguousarray), so a JAX "
+    "scalar answer reads as one number of shape (1,); remove this mark when plain.py is fixed",
+)
+def test_an_answer_in_jax_scalars_gets_full_marks():
+    ns: dict = {}
+    exec(  # noqa: S102
+        "import jax.numpy as jnp\n"
+        "def viewport_size(vfov, focus_dist, image_width, aspect_ratio):\n"
+        "    h = 2 * jnp.tan(jnp.deg2rad(vfov) / 2) * focus_dist\n"
+        "    return h * image_width / max(1, int(image_width / aspect_ratio)), h\n",
+        ns,
+    )
+    result = run_question(registry.question("viewport_size"), ns["viewport_size"])
+    assert result.points == result.max_points, result.feedback()
 
 
 @pytest.mark.parametrize("label", list(EQUIVALENT))
@@ -287,7 +531,7 @@ def test_equivalent_answers_get_full_marks(label):
     result = run_question(registry.question(name), ns[name])
     if "not vmappable" in label:  # every mark but the one for working under jit
         failed = [c.name for c in result.checks if not c.passed]
-        assert failed == ["works under jax.jit (traced i and j)"], result.feedback()
+        assert failed == ["works under jax.jit, as without it (traced i and j)"], result.feedback()
         return
     assert result.points == result.max_points, result.feedback()
 
@@ -455,3 +699,27 @@ def test_the_grader_tells_the_exercise_from_metadata_or_file_name(name, metadata
     assert exercise_of({"cells": [], "metadata": metadata}, entry, "01-camera-basis")[0] == (
         "01-camera-basis"
     )  # the instructor's word wins
+
+
+def mistake_table() -> str:
+    """The closing note's table: every mistake tried, its points and the first line of its
+    feedback (the first failing check's message, and the hint where one is named). Print it with
+    ``.venv/bin/python tests/test_exercises.py``."""
+    rows = ["| exercise | question | mistake (edit to the solution) | points | first line of feedback |",
+            "|---|---|---|---|---|"]  # fmt: skip
+    for exercise, name, edits, label in [*MISTAKES, *SYMPTOMS]:
+        result = grade(exercise, namespace(exercise, edits), only=name)[name]
+        edit = "; ".join(f"`{old}` -> `{new}`" for old, new in edits)
+        edit = edit if len(edit) < 140 else edit[:137] + "..."
+        named = label if label in result.mistakes else ""
+        first = first_message(result) if result.points < result.max_points else "(full marks!)"
+        hint = f" Hint: {result.hints[0]}" if result.hints else ""
+        text = f"{first}{hint}".replace("|", "\\|")
+        what = f"{named}: {edit}" if named else edit
+        rows.append(f"| {exercise} | {name} | {what.replace('|', '/')} | "
+                    f"{result.points}/{result.max_points} | {text} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(mistake_table())

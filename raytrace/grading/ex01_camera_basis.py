@@ -39,7 +39,7 @@ def answer(fn, case):
     """The student's ``(u, v, w)`` for ``case`` as float64 arrays (a Failure when malformed)."""
     result = fn(*(jnp.asarray(a, dtype=float) for a in case))
     u, v, w = parts(result, 3, "u, v, w")
-    return vec(u, "u"), vec(v, "v"), vec(w, "w")
+    return tuple(vec(a, f"{name} {_where(case)}") for a, name in zip((u, v, w), "uvw"))
 
 
 MEANING = {

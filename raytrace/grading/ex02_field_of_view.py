@@ -164,7 +164,7 @@ QUESTIONS = (
         "The image height from its width and aspect ratio",
         (
             Check("400 pixels wide at 16:9 is 225 high", 1, check_height_book),
-            Check("the height rounds down, as int() does", 1, check_height_rounds_down),
+            Check("the height rounds down to whole rows", 1, check_height_rounds_down),
             Check("the height is at least 1", 1, check_height_at_least_one),
             Check("30 random sizes", 1, check_height_random, hidden=True),
         ),

@@ -6,7 +6,6 @@ import dataclasses
 import functools
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .. import camera as rtcamera
@@ -159,7 +158,7 @@ def check_ray_pixel(fn):
                     f"some rays for pixel (i={i}, j={j}) never reach the viewport (they point "
                     "away from it)"
                 )
-            mean = fmt([np.mean(dx) + i, np.mean(dy) + j])
+            mean = fmt(np.round([np.mean(dx) + i, np.mean(dy) + j], 2))
             raise Failure(
                 f"rays for pixel (i={i}, j={j}) cross the viewport outside that pixel: on "
                 f"average at pixel {mean}"
@@ -188,7 +187,7 @@ def check_ray_jit(fn):
     """Jit-ability only: the jitted function gives what the same function gives without jit
     (whether that is right is the other checks' business)."""
     camera = probe_camera(image_width=5, image_height=3, lookfrom=(1.0, 0.5, 4.0), vfov=70.0)
-    args = (camera, jax.random.key(8), jnp.int32(4), jnp.int32(2))
+    args = (camera, jax.random.key(8), 4, 2)  # jit traces the numbers
     plain = ray_parts(fn(*args))
     try:
         jitted = ray_parts(fn.jit(*args))
@@ -311,7 +310,7 @@ def check_image_pixels(fn):
         x, y = dx[r, c, k] + c, dy[r, c, k] + r
         raise Failure(
             f"ray [row {r}, column {c}, sample {k}] crosses the viewport at pixel "
-            f"({num(x)}, {num(y)}), outside its own pixel (i={c}, j={r})"
+            f"({num(round(x, 2))}, {num(round(y, 2))}), outside its own pixel (i={c}, j={r})"
         )
 
 

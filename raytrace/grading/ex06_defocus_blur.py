@@ -294,8 +294,8 @@ def disk_not_uniform(fn):
     got = _lens_sample(fn)
     if got is None or not _on_lens_plane(got):
         return False
-    r2 = np.sum(got[1][2] ** 2, -1)
-    return bool(np.max(r2) <= 1 + 1e-4 and np.mean(r2 < 0.25) > 0.38)
+    r2 = np.sum(got[1][2] ** 2, -1)  # reaching the edge, but crowding the centre
+    return bool(0.9 < np.max(r2) <= 1 + 1e-4 and np.mean(r2 < 0.25) > 0.38)
 
 
 QUESTIONS = (

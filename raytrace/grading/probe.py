@@ -124,7 +124,7 @@ def differ_vector(got, want, name: str, meaning: str, where: str = "") -> str:
         return f"{name}{at} points along {meaning} but its length is {times(lg / lw)}"
     if angle > 179.95:
         return f"{name}{at} points the opposite way to {meaning}"
-    return f"{name}{at} is {angle:.1f} degrees away from {meaning}"
+    return f"{name}{at} is {num(round(angle, 1))} degrees away from {meaning}"
 
 
 def expect_vector(got, want, name: str, meaning: str, where: str = "", rtol: float = RTOL):

@@ -129,16 +129,16 @@ def uniform_symptom(x, low: float, high: float, what: str, ends=ACROSS, slack: f
     width = high - low
     lo, hi = float(x.min()), float(x.max())
     if hi - lo < 1e-6 * width:
-        return f"{what} is always {num(lo)}: nothing varies"
+        return f"{what} is always {num(round(lo, 4))}: nothing varies"
     out = []
     if lo < low - slack * width:
-        out.append(f"goes as low as {num(lo)}")
+        out.append(f"goes as low as {num(round(lo, 2))}")
     elif lo > low + 0.1 * width:
-        out.append(f"never goes below {num(lo)}")
+        out.append(f"never goes below {num(round(lo, 2))}")
     if hi > high + slack * width:
-        out.append(f"goes as high as {num(hi)}")
+        out.append(f"goes as high as {num(round(hi, 2))}")
     elif hi < high - 0.1 * width:
-        out.append(f"never goes above {num(hi)}")
+        out.append(f"never goes above {num(round(hi, 2))}")
     if out:
         return f"{what} {' and '.join(out)}, where it should span {num(low)} to {num(high)}"
     mid, sd = (low + high) / 2, width / 12**0.5
