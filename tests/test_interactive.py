@@ -1,0 +1,89 @@
+"""rt.interactive: sliders move the camera, a slider never recompiles, the picture refines."""
+
+import jax
+import numpy as np
+import pytest
+
+import raytrace as rt
+from raytrace.interactive import SLIDERS, Orbit, Viewer, interactive
+
+
+class CompileCounter:
+    """Counts XLA backend compilations while active (in-memory cache hits are not counted)."""
+
+    def __enter__(self):
+        self.count = 0
+
+        def listener(event, duration, **kwargs):
+            if event == "/jax/core/compile/backend_compile_duration":
+                self.count += 1
+
+        self._listener = listener
+        jax.monitoring.register_event_duration_secs_listener(listener)
+        return self
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._listener)
+
+
+SCENE = rt.builtin_scene("lesson_camera")
+
+
+def test_moving_any_slider_never_recompiles():
+    with CompileCounter() as first:
+        ui = interactive(SCENE, width=24, max_depth=4, max_spp=4, background=False)
+    assert first.count >= 1  # the counter sees compilations
+    pictures = [bytes(ui.picture.value)]
+    moves = {"orbit": 40.0, "elevation": 15.0, "distance": 6.0, "vfov": 35.0,
+             "defocus_angle": 3.0, "focus_dist": 2.5}  # fmt: skip
+    assert set(moves) == set(SLIDERS) == set(ui.sliders)
+    with CompileCounter() as later:
+        for name, value in moves.items():
+            ui.sliders[name].value = value
+            pictures.append(bytes(ui.picture.value))
+        ui.sliders["defocus_angle"].value = 0.0  # back to a pinhole: still no recompile
+        ui.refine()
+        ui.refine()
+    assert later.count == 0
+    assert len(set(pictures)) == len(pictures)  # every move changed the picture
+    assert ui.viewer.spp == 3
+    assert "fps" in ui.label.value and "3 spp" in ui.label.value
+
+
+def test_the_start_view_is_the_scene_camera():
+    viewer = Viewer(SCENE, width=16)
+    np.testing.assert_allclose(
+        viewer.orbit.lookfrom(viewer.view), SCENE.camera.lookfrom, atol=1e-12
+    )
+    view = viewer.view
+    # A half turn puts the camera opposite, at the same height and distance.
+    turned = Orbit(SCENE).lookfrom(type(view)(180.0, *list(vars(view).values())[1:]))
+    lookat, axis = np.asarray(SCENE.camera.lookat), np.array([0.0, 1.0, 0.0])
+    before, after = np.asarray(SCENE.camera.lookfrom) - lookat, turned - lookat
+    np.testing.assert_allclose(after @ axis, before @ axis, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(after), np.linalg.norm(before))
+    np.testing.assert_allclose(after - (after @ axis) * axis, -(before - (before @ axis) * axis),
+                               atol=1e-12)  # fmt: skip
+
+
+def test_refining_averages_independent_samples():
+    viewer = Viewer(rt.builtin_scene("white_furnace"), width=12, max_depth=20)
+    first = viewer.preview()
+    for _ in range(7):
+        viewer.refine()
+    assert viewer.spp == 8
+    assert not np.array_equal(first, viewer.image)
+    # Every ball pixel converges to the albedo 0.5; averaging 8 passes shrinks the spread.
+    ball = first[5:7, 5:7]
+    assert np.all(np.abs(viewer.image[5:7, 5:7] - 0.5) < 0.2)
+    assert np.abs(viewer.image[5:7, 5:7] - 0.5).mean() < np.abs(ball - 0.5).mean() + 1e-6
+
+
+def test_bad_slider_names_and_values_are_refused():
+    viewer = Viewer(SCENE, width=8)
+    with pytest.raises(ValueError, match="zoom"):
+        viewer.set(zoom=2.0)
+    with pytest.raises(ValueError, match="vfov"):
+        viewer.set(vfov=float("nan"))
+    with pytest.raises(ValueError, match="width"):
+        Viewer(SCENE, width=0)
