@@ -186,7 +186,7 @@ def reply_value(reply: Any) -> Any:
     """The value a reply carries, or the exception the check should see (raised)."""
     if not isinstance(reply, dict) or len(reply) != 1:
         raise StudentError("GraderError", "the kernel's reply was not plain data")
-    ((kind, body),) = reply.items()
+    (kind, body), = reply.items()
     if kind == "value":
         try:
             return plain.decode(body)

@@ -24,9 +24,7 @@ def versions() -> dict:
     return {
         "python": sys.version.split()[0],
         **{name: version for name, version in have.items() if version},
-        "differs_from_course_pin": {
-            k: {"pinned": a, "installed": b} for k, (a, b) in differ.items()
-        },
+        "differs_from_course_pin": {k: {"pinned": a, "installed": b} for k, (a, b) in differ.items()},
     }
 
 

@@ -211,11 +211,7 @@ def _cells_report(message: dict) -> tuple[list[dict], list[str]]:
     the student as what their cells did; no point depends on it)."""
     errors, notes = [], []
     for e in message.get("cell_errors") or []:
-        if (
-            isinstance(e, dict)
-            and isinstance(e.get("cell"), int)
-            and isinstance(e.get("error"), str)
-        ):
+        if isinstance(e, dict) and isinstance(e.get("cell"), int) and isinstance(e.get("error"), str):
             errors.append({"cell": e["cell"], "error": short(e["error"])})
     for n in message.get("events") or []:
         if isinstance(n, str):

@@ -247,3 +247,4 @@ def _decode_array(data, budget):
 def to_plain(value: Any) -> Any:
     """``decode(encode(value))``: what a check sees of ``value``, wherever it was computed."""
     return decode(encode(value))
+

@@ -188,9 +188,7 @@ def class_table(subs: list[Submission]) -> str:
     graded = [s for s in subs if s.status == "graded" and s.max_score]
     if graded:
         mean = sum(s.score / s.max_score for s in graded) / len(graded)
-        lines.append(
-            f"{len(subs)} submissions, {len(graded)} graded, mean {mean:.0%} of the points"
-        )
+        lines.append(f"{len(subs)} submissions, {len(graded)} graded, mean {mean:.0%} of the points")
     errors = [s for s in subs if s.status == "error"]
     if errors:
         lines.append(f"{len(errors)} NOT GRADED (grader failures, not zeros): see their notes")

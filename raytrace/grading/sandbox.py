@@ -180,9 +180,7 @@ def command(argv: list[str], notebook: Path, kind: str | None) -> list[str]:
         readonly = [str(p) for p in _readonly_paths()]
         readonly += [str(p) for p in (Path(t) for t in ("/bin", "/lib", "/lib64", "/sbin"))
                      if p.is_dir() and not p.is_symlink()]  # fmt: skip
-        links = [
-            t for t in ("bin", "lib", "lib32", "lib64", "sbin") if (Path("/") / t).is_symlink()
-        ]
+        links = [t for t in ("bin", "lib", "lib32", "lib64", "sbin") if (Path("/") / t).is_symlink()]
         env = " ".join(shlex.quote(f"{k}={v}") for k, v in _environment().items())
         script = _UNSHARE_SCRIPT.format(
             tmp_mb=TMP_MB, readonly=" ".join(map(shlex.quote, readonly)),
@@ -278,9 +276,7 @@ class Watchdog(threading.Thread):
             if len(pids) > self.limits.processes + 4:  # bwrap's two and the worker's own
                 for pid in sorted(pids)[self.limits.processes + 4 :]:
                     self._kill(pid)
-                self.events.append(
-                    f"the notebook started more than {self.limits.processes} processes"
-                )
+                self.events.append(f"the notebook started more than {self.limits.processes} processes")
 
     def _kill(self, pid: int):
         try:

@@ -78,9 +78,7 @@ def read(path: Path) -> bytes:
         if not stat.S_ISREG(info.st_mode):
             raise Refused("it is not a regular file")
         if info.st_size > MAX_BYTES:
-            raise Refused(
-                f"it is {info.st_size / 2**20:.0f} MB, over the {MAX_BYTES >> 20} MB limit"
-            )
+            raise Refused(f"it is {info.st_size / 2**20:.0f} MB, over the {MAX_BYTES >> 20} MB limit")
         chunks, size = [], 0
         while chunk := os.read(fd, 1 << 20):
             size += len(chunk)

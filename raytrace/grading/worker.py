@@ -101,9 +101,7 @@ class Kernel:
                     return self._cell_errors(nb)
                 reason = f"it stopped the kernel ({type(err).__name__}; out of memory?)"
                 self.skipped[current] = reason
-                self.events.append(
-                    f"cell {current + 1}: {reason}; the notebook ran again without it"
-                )
+                self.events.append(f"cell {current + 1}: {reason}; the notebook ran again without it")
 
     def _new_client(self, nb):
         self.nb = nb
@@ -186,9 +184,7 @@ class Kernel:
         self.deaths += 1
         if self.deaths <= RESTARTS:
             self.start()
-            return {
-                "error": {"type": "KernelDied", "message": "the kernel stopped during the call"}
-            }
+            return {"error": {"type": "KernelDied", "message": "the kernel stopped during the call"}}
         return {"error": {"type": "KernelDied", "message": "the kernel stopped for good"}}
 
     def _responsive(self) -> bool:
