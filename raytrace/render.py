@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .camera import Camera, get_ray
+from .progress import resolve as resolve_progress
 from .scene import Scene
 from .trace import Path, bounce, camera_path, ray_color, sample_keys
 from .validate import render_counts, whole_at_least
@@ -270,6 +271,7 @@ def render_prepared(
     spp = whole_at_least("samples_per_pixel", samples_per_pixel)
     max_depth = whole_at_least("max_depth", max_depth)
     lanes = whole_at_least("lanes", default_lanes() if lanes is None else lanes)
+    progress = resolve_progress(progress)  # True: a bar in a notebook, a line in a terminal
     n_shards = default_shards() if shards is None else int(shards)
     if not batched:  # one camera is a batch of one
         camera = jax.tree.map(lambda x: x[None], camera)

@@ -87,3 +87,39 @@ def test_bad_slider_names_and_values_are_refused():
         viewer.set(vfov=float("nan"))
     with pytest.raises(ValueError, match="width"):
         Viewer(SCENE, width=0)
+
+
+# --- progress in notebooks --------------------------------------------------------------------
+
+
+def test_render_progress_true_writes_todays_line_outside_a_notebook(key, capsys):
+    scene = rt.builtin_scene("white_furnace").with_camera(image_width=8)
+    rt.render(None, scene, key, 2, 3, progress=True)
+    err = capsys.readouterr().err
+    assert "render: 128/128 samples (100%)" in err
+
+
+def test_in_a_notebook_progress_is_a_tqdm_bar(monkeypatch):
+    import sys
+    import types
+
+    from raytrace import progress
+    from raytrace.render import Progress
+
+    class ZMQInteractiveShell:  # what a Jupyter kernel's get_ipython() returns
+        pass
+
+    fake = types.SimpleNamespace(get_ipython=ZMQInteractiveShell)
+    monkeypatch.setitem(sys.modules, "IPython", fake)
+    assert progress.in_notebook()
+    bar = progress.resolve(True)
+    assert isinstance(bar, progress.NotebookBar)
+    for done, seconds in ((100, 0.5), (300, 1.0), (400, 1.5)):
+        bar(Progress(done, 400, 3 * done, seconds))
+    assert bar.bar.n == 400 and bar.bar.total == 400
+    assert "rays/s" in str(bar.bar.postfix)
+    monkeypatch.delitem(sys.modules, "IPython")
+    assert isinstance(progress.resolve(True), progress.TerminalLine)
+    assert progress.resolve(False) is None
+    with pytest.raises(TypeError, match="progress"):
+        progress.resolve("yes")
