@@ -1,28 +1,37 @@
 """An acceleration structure for the nearest hit: clusters of spheres behind bounding boxes.
 
 Testing every sphere makes a ray's cost grow with the scene. The book's next volume answers with a
-bounding volume hierarchy; this module builds the shape of one that suits XLA, chosen by
-measurement (``benchmarks/nearest_hit.py``) over a stackless binary BVH and a uniform grid:
+bounding volume hierarchy. Under ``vmap`` on XLA a per-ray traversal loop runs as long as the
+wavefront's slowest ray, and every step costs a few kernel launches, so what pays is *few steps
+of wide vector work*: a two-level hierarchy, as wide as possible at the top.
 
 * **Built on the host, in float64, in the camera frame** that ``world.prepare`` moves the scene
   into. The small spheres are split at the median of their centres along the widest axis, again
-  and again, into ``clusters`` of ``width`` spheres each (the last one padded), and each cluster
-  gets the box around its spheres, padded by more than float32 rounding can move a hit.
-  The split depends only on the number of spheres, so the arrays' shapes do too: moving the camera
-  changes the boxes' values, never the kernel.
+  and again, into clusters of ``WIDTH`` spheres each (the last one padded), and each cluster gets
+  the box around its spheres, padded by more than float32 rounding can move a hit. The boxes are
+  aligned with the world's axes (the scene is laid out along them; the camera frame is turned).
+  The split depends only on the number of spheres, so the arrays' shapes do too: moving the
+  camera changes the boxes' values, never the kernel.
 * **Big spheres stay out.** A sphere far bigger than the rest (the ground of radius 1000) would
-  make every box that held it useless, so such spheres are tested by every ray, as today.
-* **Traversal, per ray:** one vectorised test of the ray against every box gives each cluster's
-  entry distance; then, nearest box first, the ray tests a box's ``width`` spheres at once (the
-  same test as brute force, ``sphere.sphere_t``) and stops when the next box starts beyond the
-  nearest hit found. Vmapped over a wavefront, that loop runs until the wavefront's slowest ray is
-  done; with boxes tight around ~32 spheres that is a handful of steps.
+  make every box that held it useless, so such spheres are tested by every ray, as before.
+* **Traversal, per ray:** one vectorised slab test against every box (one fused loop, like the
+  sphere test) gives each cluster's entry distance; then, nearest box first, the ray tests that
+  box's spheres as one vector (``sphere.sphere_t``, the brute-force test itself) and stops when
+  the next box starts beyond the nearest hit. On the cover scene a ray enters about 2 boxes on
+  average and a wavefront's slowest ray about 4 (10 at 8,100 spheres).
 
-**The same image as brute force.** A ray's nearest hit is the smallest ``t``, ties going to the
-lowest sphere index, exactly as ``sphere.nearest`` chooses; every sphere whose ``t`` could be
-that small sits in a box the ray enters no later than ``t`` (the padding sees to it), and each
-sphere's ``t`` is the same float32 computation as in brute force. So the hit, and the image, is
-the same bit for bit (``tests/test_accel.py`` checks it).
+**Chosen by measurement** (``benchmarks/nearest_hit.py``, one CPU device): keeping every box's
+entry in the loop's state cost a full pass over it per step; sorting the entries first
+(``top_k``, which XLA's CPU backend runs as a full sort) cost more than the whole test; finding
+the next box by a scan of the entries, as here, won. A binary BVH walked without a stack takes
+about two steps per node visited, dozens per ray, so it was not built.
+
+**The same image as brute force, within float rounding.** A ray's nearest hit is the smallest
+``t``, ties going to the lowest sphere index, as ``sphere.nearest`` chooses; every sphere whose
+``t`` could be that small sits in a box the ray enters no later than ``t`` (the padding sees to
+it). So the sphere found is the same. Its ``t`` is the same float32 formula compiled in another
+loop, and XLA may round it differently in the last bit; a path that then takes another branch
+(a Fresnel choice on the edge) changes one sample. ``tests/test_accel.py`` bounds both.
 """
 
 from __future__ import annotations
