@@ -102,8 +102,8 @@ def grade(folder: Path, out: Path, args, pythonpath: str | None = None):
     result = subprocess.run(
         [sys.executable, "-m", "raytrace", "grade", str(folder), "--out", str(out),
          "--jobs", args.jobs, "--timeout", args.timeout],
-        capture_output=True, text=True, check=False, env=env,
-    )  # fmt: skip
+        capture_output=True, text=True, check=False, env=env, cwd=out.parent,
+    )  # fmt: skip  (not the checkout's folder: 'python -m' would import raytrace from there)
     seconds = time.perf_counter() - t0
     if result.returncode not in (0, 1):
         print(result.stderr, file=sys.stderr)
