@@ -123,7 +123,7 @@ def main() -> int:
         folder.mkdir()
         build_class(folder)
         count = len(list(folder.glob("*.ipynb")))
-        runs = [("this checkout", None)]
+        runs = [("this checkout", str(ROOT))]
         if args.baseline:
             tree = Path(tmp) / "baseline"
             subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree),
