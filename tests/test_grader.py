@@ -373,3 +373,18 @@ def test_grade_refuses_without_a_sandbox_unless_told(tmp_path, monkeypatch, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "no sandbox on testos" in err[0]
     assert "--no-sandbox" in err[0] and not (tmp_path / "g").exists()
+
+
+def test_a_question_may_allow_library_functions_and_what_they_call():
+    from raytrace.grading.core import Check, Question
+
+    def check(answer):
+        answer((3.0, 3.0, 2.0))
+
+    def f(lookfrom):
+        return rt.initialize(image_width=4, lookfrom=lookfrom).u  # initialize calls camera_basis
+
+    allowed = Question("x", "f", "t", (Check("c", 1, check),), allowed=("raytrace.camera.initialize",))
+    assert run_question(allowed, f).points == 1
+    forbidden = Question("x", "f", "t", (Check("c", 1, check),))
+    assert run_question(forbidden, f).points == 0

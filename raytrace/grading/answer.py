@@ -37,6 +37,8 @@ FORBIDDEN_MODULES = (
     "raytrace.trace",
     "raytrace.world",
     "raytrace.batch",
+    "raytrace.differentiable",
+    "raytrace.interactive",
     "raytrace.grading.ex01_camera_basis",
     "raytrace.grading.ex02_field_of_view",
     "raytrace.grading.ex03_viewport_and_pixels",
@@ -87,27 +89,38 @@ class Answer:
     mistake in a helper costs the helper's question only (see :func:`helper`).
     """
 
-    def __init__(self, name: str, runner: Callable[..., Any], helpers: tuple[str, ...] = ()):
+    def __init__(
+        self,
+        name: str,
+        runner: Callable[..., Any],
+        helpers: tuple[str, ...] = (),
+        allowed: tuple[str, ...] = (),
+    ):
         self.name = name
         self.helpers = tuple(helpers)
+        self.allowed = tuple(allowed)  # library functions this question may call (see Question)
         self._runner = runner
 
+    def _run(self, op, args, axes, limit):
+        return self._runner(op, args, axes, limit, self.helpers, self.allowed)
+
     def __call__(self, *args):
-        return self._runner("call", args, None, 0, self.helpers)
+        return self._run("call", args, None, 0)
 
     def over(self, axes, *args, limit: int = LOOP_LIMIT):
-        return self._runner("over", args, tuple(axes), limit, self.helpers)
+        return self._run("over", args, tuple(axes), limit)
 
     def jit(self, *args):
-        return self._runner("jit", args, None, 0, self.helpers)
+        return self._run("jit", args, None, 0)
 
-    def with_helpers(self, helpers: tuple[str, ...]) -> Answer:
-        """The same function, run with ``helpers`` replaced by correct versions."""
-        return Answer(self.name, self._runner, helpers)
+    def with_helpers(self, helpers: tuple[str, ...], allowed: tuple[str, ...] = ()) -> Answer:
+        """The same function, run with ``helpers`` replaced by correct versions (and the library
+        functions ``allowed`` callable)."""
+        return Answer(self.name, self._runner, helpers, allowed)
 
     def own_helpers(self) -> Answer:
         """The same function, run with the student's own helpers."""
-        return Answer(self.name, self._runner, ())
+        return Answer(self.name, self._runner, (), self.allowed)
 
     def __repr__(self) -> str:
         return f"<the student's {self.name}>"
@@ -153,9 +166,12 @@ def run_encoded(fn: Any, name: str, request: dict) -> dict:
         axes = request.get("axes")
         limit = min(int(request.get("limit") or LOOP_LIMIT), LOOP_LIMIT)
         helpers = [str(h) for h in request.get("helpers") or ()]
+        allowed = {str(a) for a in request.get("allowed") or ()}
     except (plain.PlainError, KeyError, TypeError, ValueError) as err:
         return {"error": {"type": "GraderError", "message": f"bad request: {err}"}}
     Delegated.calls.clear()
+    _ALLOWED.clear()
+    _ALLOWED.update(allowed)
     try:
         with tripwires(), substituted(fn, helpers):
             value = execute(fn, request["op"], args, axes, limit)
@@ -223,9 +239,9 @@ def local(fn: Any, name: str) -> Answer:
     """``fn``, run in this process, as the checks see it (the notebook's check cells)."""
     import json
 
-    def runner(op, args, axes, limit, helpers=()):
+    def runner(op, args, axes, limit, helpers=(), allowed=()):
         request = {"op": op, "args": plain.encode(args), "axes": axes, "limit": limit,
-                   "helpers": list(helpers)}  # fmt: skip
+                   "helpers": list(helpers), "allowed": list(allowed)}  # fmt: skip
         reply = run_encoded(fn, name, json.loads(json.dumps(request)))
         return reply_value(json.loads(json.dumps(reply)))
 
@@ -270,11 +286,16 @@ def _tripwire(*args, **kwargs):
 
 _ORIGINALS: dict[tuple[str, str], types.FunctionType] = {}  # the real code of each tripwire
 _EXEMPT = [0]  # > 0 while the exercise's own correct helper runs: the library may be called
+_ALLOWED: set[str] = set()  # "module.function" names the current question may call
 
 
 def _tripped(filename: str, name: str, args, kwargs):
-    if _EXEMPT[0] > 0:
-        return _ORIGINALS[(filename, name)](*args, **kwargs)
+    if _EXEMPT[0] > 0 or f"{_module_of(filename)}.{name}" in _ALLOWED:
+        _EXEMPT[0] += 1  # an allowed function may use the rest of the library in turn
+        try:
+            return _ORIGINALS[(filename, name)](*args, **kwargs)
+        finally:
+            _EXEMPT[0] -= 1
     raise Delegated(name, filename)
 
 

@@ -65,6 +65,9 @@ class Question:
     # question's function calls it), and the earlier questions' functions this one calls.
     reference: Callable | None = None
     helpers: tuple[str, ...] = ()
+    # Library functions ("raytrace.camera.initialize") this question's function may call: the
+    # rest of the library's answers are tripwires while it runs.
+    allowed: tuple[str, ...] = ()
 
     @property
     def max_points(self) -> int:
@@ -261,7 +264,7 @@ def run_question(
         return _not_run(question, _missing_note(question, answer))
     if not isinstance(answer, Answer):
         answer = local(answer, question.name)
-    answer = answer.with_helpers(question.helpers)
+    answer = answer.with_helpers(question.helpers, question.allowed)
     memo_token, seed_token = _memo.set({}), _seed.set(seed)
     try:
         with jax.debug_key_reuse(False):

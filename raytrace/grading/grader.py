@@ -153,7 +153,8 @@ class Session:
             if isinstance(message, dict) and want(message):
                 return message
 
-    def request(self, name: str, op: str, args: tuple, axes, limit: int, helpers=()) -> dict:
+    def request(self, name: str, op: str, args: tuple, axes, limit: int, helpers=(),
+                allowed=()) -> dict:  # fmt: skip
         if self.lost:
             return {"error": {"type": "TimedOut", "message": self.lost}}
         self.next_id += 1
@@ -161,7 +162,7 @@ class Session:
         seconds = self.options.timeout
         message = {"id": ident, "op": op, "name": name, "args": plain.encode(args),
                    "axes": axes, "limit": limit, "seconds": seconds,
-                   "helpers": list(helpers)}  # fmt: skip
+                   "helpers": list(helpers), "allowed": list(allowed)}  # fmt: skip
         try:
             self.proc.stdin.write((json.dumps(message) + "\n").encode())
             self.proc.stdin.flush()
@@ -174,8 +175,8 @@ class Session:
         return got.get("reply")
 
     def answer(self, name: str) -> answer.Answer:
-        def runner(op, args, axes, limit, helpers=()):
-            return answer.reply_value(self.request(name, op, args, axes, limit, helpers))
+        def runner(op, args, axes, limit, helpers=(), allowed=()):
+            return answer.reply_value(self.request(name, op, args, axes, limit, helpers, allowed))
 
         return answer.Answer(name, runner)
 
