@@ -24,7 +24,8 @@ from .batch import cameras_from_json, orbit_cameras, render_batch_with_stats, wr
 from .cache import enable_compilation_cache
 from .files import write_atomic
 from .image import save_linear, save_png
-from .render import Progress, render_with_stats
+from .progress import TerminalLine, per_second
+from .render import render_with_stats
 from .scene import (
     BUILTIN_SCENES,
     DEFAULT_SCENE,
@@ -470,45 +471,6 @@ def _check_output(flag: str, path: Path) -> None:
         raise UsageError(f"{flag}: cannot write in folder {str(folder)!r}")
 
 
-def _per_second(rate: float, what: str) -> str:
-    """``850 rays/s``, ``12.3 k rays/s``, ``0.85 M rays/s``."""
-    if not rate < 1e5:  # also nan
-        return f"{rate / 1e6:.2f} M {what}/s"
-    return f"{rate / 1e3:.1f} k {what}/s" if rate >= 1e3 else f"{rate:.0f} {what}/s"
-
-
-# --- progress ---------------------------------------------------------------------------------
-
-
-class _Progress:
-    """The renderer's progress reports on a stream: rewritten in place with ``\r`` on a
-    terminal, one line per update otherwise."""
-
-    def __init__(self, stream):
-        self.stream = stream
-        self.in_place = stream.isatty()
-        self.width = 0
-        self.first = None  # (samples, seconds) at the first report: compilation is over by then
-
-    def __call__(self, report: Progress) -> None:
-        done, total, seconds = report.samples_done, report.samples_total, report.seconds
-        if self.first is None:
-            self.first = (done, report.segments, seconds)
-        d0, s0, t0 = self.first
-        elapsed = seconds - t0
-        rate = (done - d0) / elapsed if elapsed > 0 else 0.0
-        rays = (report.segments - s0) / elapsed if elapsed > 0 else float("nan")
-        left = f"{(total - done) / rate:.1f} s left" if rate > 0 else "estimating time left"
-        speed = _per_second(rays, "rays") if elapsed > 0 else "measuring rays/s"
-        line = f"render: {done}/{total} samples ({100 * done // total}%), {speed}, {left}"
-        if self.in_place:
-            self.stream.write("\r" + line.ljust(self.width) + ("\n" if done >= total else ""))
-            self.width = len(line)
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
-
-
 # --- the command ------------------------------------------------------------------------------
 
 
@@ -542,7 +504,7 @@ def _render(args: argparse.Namespace) -> int:
         raise UsageError("--linear-out: same file as --out")
 
     camera = scene.camera
-    progress = _Progress(sys.stderr) if args.progress or sys.stderr.isatty() else None
+    progress = TerminalLine(sys.stderr) if args.progress or sys.stderr.isatty() else None
     try:
         image, stats = render_with_stats(
             None,
@@ -575,7 +537,7 @@ def _render(args: argparse.Namespace) -> int:
     print(
         f"wrote {' and '.join(str(p) for p in written)} ({camera.image_width}x"
         f"{camera.image_height}, {camera.samples_per_pixel} spp; render {stats.seconds:.2f} s, "
-        f"{_per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
+        f"{per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
         f"{_peak_memory()})"
     )
     return 0
@@ -622,7 +584,7 @@ def _batch(args: argparse.Namespace) -> int:
         raise UsageError(f"--out: cannot write in folder {str(folder)!r}")
 
     camera = scene.camera
-    progress = _Progress(sys.stderr) if args.progress or sys.stderr.isatty() else None
+    progress = TerminalLine(sys.stderr) if args.progress or sys.stderr.isatty() else None
     try:
         images, stats = render_batch_with_stats(
             cameras,
@@ -659,7 +621,7 @@ def _batch(args: argparse.Namespace) -> int:
         f"wrote {pngs}, "
         f"{frames.gif} and {frames.sheet} ({cameras.image_width}x{cameras.image_height}, "
         f"{camera.samples_per_pixel} spp; render {stats.seconds:.2f} s, "
-        f"{_per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
+        f"{per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
         f"{_peak_memory()})"
     )
     return 0
