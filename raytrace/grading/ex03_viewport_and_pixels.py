@@ -111,23 +111,23 @@ def check_delta_v(fn):
 
 
 def misplaced(got, want, w, du, dv) -> str:
-    """Where the point ``got`` is from where it should be, in pixels across and down the picture
-    and in scene units along the view (``w`` backward): "0.5 pixel left and 0.5 pixel up"."""
+    """How far the point ``got`` is from where it should be, in pixels across and down the
+    picture and in scene units along the view (``w`` backward): "0.5 pixel to the left and 0.5
+    pixel up"."""
     d = np.asarray(got, np.float64) - want
     across, down = d @ du / (du @ du), d @ dv / (dv @ dv)
     forward = -(d @ w)
     words = []
     for amount, plus, minus, unit in (
-        (across, "right", "left", "pixel"), (down, "down", "up", "pixel"),
-        (forward, "further from the camera", "nearer the camera", "units"),
+        (across, "to the right", "to the left", "pixel"), (down, "down", "up", "pixel"),
+        (forward, "further along the view", "back towards the camera", "unit"),
     ):  # fmt: skip
         if abs(amount) > 1e-4 * max(1.0, np.linalg.norm(want)):
-            where = plus if amount > 0 else minus
-            if unit == "units":
-                words.append(f"{num(abs(amount))} units {where}")
-            else:
-                words.append(f"{num(abs(amount))} {unit} {where}")
-    return " and ".join(words) or "off by a tiny amount"
+            size = num(abs(amount))
+            words.append(
+                f"{size} {unit if abs(amount) <= 1 else unit + 's'} {plus if amount > 0 else minus}"
+            )
+    return " and ".join(words) or "a tiny amount"
 
 
 def check_pixel00(fn):
@@ -136,8 +136,8 @@ def check_pixel00(fn):
     if not close(got, want):
         du, dv = VIEWPORT[0] / SIZE[0], VIEWPORT[1] / SIZE[1]
         raise Failure(
-            f"pixel00_loc is {misplaced(got, want, BOOK_W, du, dv)} of the centre of the "
-            "top-left pixel"
+            f"pixel00_loc is off the centre of the top-left pixel by "
+            f"{misplaced(got, want, BOOK_W, du, dv)}"
         )
 
 
@@ -149,9 +149,8 @@ def check_middle_pixel(fn):
     want = CENTER - FOCUS * BOOK_W
     if not close(middle, want):
         raise Failure(
-            "the middle pixel of a 15 x 9 image is "
-            f"{misplaced(middle, want, BOOK_W, vp[0] / size[0], vp[1] / size[1])} of the point "
-            "focus_dist straight ahead of the camera"
+            "the middle pixel of a 15 x 9 image is off the point focus_dist straight ahead of "
+            f"the camera by {misplaced(middle, want, BOOK_W, vp[0] / size[0], vp[1] / size[1])}"
         )
 
 
@@ -167,8 +166,8 @@ def check_grid_random(fn):
         want = reference_grid(center, w, focus, *vp, *size)
         if not close(got[0], want[0]):
             raise Failure(
-                f"pixel00_loc is {misplaced(got[0], want[0], w, want[1], want[2])} of the "
-                "centre of the top-left pixel, for another camera"
+                "for another camera, pixel00_loc is off the centre of the top-left pixel by "
+                f"{misplaced(got[0], want[0], w, want[1], want[2])}"
             )
         expect_vector(got[1], want[1], "pixel_delta_u", "viewport_u", "for another camera")
         expect_vector(got[2], want[2], "pixel_delta_v", "viewport_v", "for another camera")

@@ -107,7 +107,11 @@ def jitter_zero_one(fn):
 
 def jitter_minus_one_one(fn):
     st = _square_stats(fn)
-    return st is not None and np.all(st[0] < -0.8) and np.all(st[1] > 0.8)
+    return (
+        st is not None
+        and np.all((-1.0 <= st[0]) & (st[0] < -0.8))
+        and np.all((0.8 < st[1]) & (st[1] <= 1.0))
+    )
 
 
 def jitter_normal(fn):
@@ -291,7 +295,8 @@ def _trace_image(fn, camera, seed, spp):
     shape = (camera.image_height, camera.image_width, spp, 3)
     if direction.shape != shape:
         raise Failure(
-            f"expected rays of shape {shape} (rows, columns, samples, 3), got {direction.shape}"
+            f"the rays should have shape {shape} (rows, columns, samples, 3); they have "
+            f"{direction.shape}"
         )
     origin = np.broadcast_to(origin, shape)
     j, i = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")

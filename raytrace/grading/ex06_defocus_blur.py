@@ -143,6 +143,8 @@ def lens_symptom(disk, off) -> str | None:
             f"some ray origins lie outside the defocus disk, up to {num(r.max())} disk radii "
             "from its centre"
         )
+    if r.max() < 1e-6:
+        return "every ray starts at the camera centre: the origins do not spread over the disk"
     if r.max() < 0.5:
         return (
             f"the ray origins stay within {num(r.max())} disk radii of the centre: they do not "
