@@ -56,6 +56,7 @@ CODE_LIKE = re.compile(
     r"\b(cross|unit|sqrt|tan|asin|atan|radians|deg2rad|int|round|max|uniform|normal|split|fold_in)"
     r"\(|minval|maxval|\bnp\.|\bjnp\.|\bjax\.random|np\.float|float64\(|expected [\[(]"
     r"|\b\w+ = [^=]|[-+] 0\.5\b|\* -?[uvw]\b|\bsubtract 0\.5"
+    r"|chi-square|degrees of freedom"  # jargon: say what is not uniform
     , re.IGNORECASE,
 )  # fmt: skip
 
@@ -334,6 +335,31 @@ def test_each_unnamed_mistake_loses_points_and_says_what_it_did(exercise, name, 
     assert_no_code(result.feedback())
 
 
+def test_a_camera_below_the_ground_loses_one_check():
+    """Below the ground but upside down: only the ground check fails (not the valid-settings
+    check as well)."""
+    edits = [("lookfrom=(-2.0, 2.0, 1.0), lookat=(0.0, 0.0, -1.0), vup=(0.0, -1.0, 0.0)",
+              "lookfrom=(-2.0, -2.0, 1.0), lookat=(0.0, 0.0, -1.0), vup=(0.0, -1.0, 0.0)")]  # fmt: skip
+    result = grade("05-practice-camera", namespace("05-practice-camera", edits), only="upside_down")
+    failed = [c.name for c in result["upside_down"].checks if not c.passed]
+    assert failed == ["the camera stays above the ground"], result["upside_down"].feedback()
+    assert "lookfrom (-2, -2, 1) is below the ground" in result["upside_down"].feedback()
+
+
+def test_the_jit_check_judges_jit_only():
+    """A wrong get_ray that jits fine passes the jit check; a right one that does not jit fails
+    only the jit check."""
+    jit = "works under jax.jit, as without it (traced i and j)"
+    swapped = [("(i + offset[0]) * camera.pixel_delta_u", "(j + offset[0]) * camera.pixel_delta_u"),
+               ("(j + offset[1]) * camera.pixel_delta_v", "(i + offset[1]) * camera.pixel_delta_v")]  # fmt: skip
+    result = grade("04-get-ray", namespace("04-get-ray", swapped), only="get_ray")["get_ray"]
+    assert result.points < result.max_points
+    assert next(c for c in result.checks if c.name == jit).passed, result.feedback()
+    concrete = [("(i + offset[0])", "(int(i) + offset[0])")]
+    result = grade("04-get-ray", namespace("04-get-ray", concrete), only="get_ray")["get_ray"]
+    assert [c.name for c in result.checks if not c.passed] == [jit], result.feedback()
+
+
 def test_lens_points_off_the_plane_are_not_called_a_non_uniform_disk():
     edits = [
         ("ray_origin = camera.center + p[0]", "ray_origin = camera.center + 0.3 * camera.w + p[0]")
@@ -350,7 +376,8 @@ def test_no_hint_or_check_name_holds_code_a_student_could_paste():
         for mistake in q.mistakes:
             assert_no_code(mistake.hint)
     for bad in ("Use u = unit(cross(vup, w))", "use minval=-0.5", "expected [0.7071, -0., 0.7071]",
-                "got np.float64(3.0)", "Subtract 0.5", "viewport_height * -v"):  # fmt: skip
+                "got np.float64(3.0)", "Subtract 0.5", "viewport_height * -v",
+                "chi-square 964001003.3 on 9 degrees of freedom"):  # fmt: skip
         assert CODE_LIKE.search(bad), bad
 
 
