@@ -11,8 +11,16 @@ axis ``B``; one image size) side by side in one wavefront kernel, camera ``b`` d
   scene's own camera;
 * ``cameras_from_json``: a list of camera objects with the scene format's ``camera`` keys;
 * ``render_seeds``: one camera under many seeds at once (spp sweeps, noise estimates);
-* ``write_frames``: a PNG per frame, an animated GIF and a contact sheet;
+* ``write_frames``: a PNG per frame, an animated GIF and a contact sheet (each optional), the
+  linear frames (``.npy``, OpenEXR with the ``exr`` extra) and a JSON manifest;
+* ``render_views``: the frames of a list of camera settings, split into calls of fewer than
+  ``MAX_SAMPLES`` samples by itself; ``run_batch``: that and ``write_frames`` together (what
+  ``raytrace batch`` does);
 * ``loop_render``: the same frames one ``render`` at a time, the baseline a batch is timed against.
+
+The manifest (``<name>.json``, format ``raytrace-batch/1``) lists, per frame, its files, its
+camera (the scene format's keys), its samples per pixel, the seed and the key it drew from, and
+its share of the render's seconds; ``read_manifest`` reads it back to the same ``Manifest``.
 """
 
 from __future__ import annotations
@@ -23,6 +31,8 @@ import json
 import math
 import os
 import re
+import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -80,10 +90,10 @@ def _count(name: str, n) -> int:
     return int(n)
 
 
-def orbit_cameras(settings: CameraSettings, n: int) -> Camera:
-    """``n`` cameras ``[n, ...]`` circling ``settings.lookat`` about the ``vup`` axis, each at the
-    scene camera's distance from ``lookat`` and height along ``vup``, all looking at ``lookat``;
-    camera 0 is ``settings``' own, bit for bit. Computed in float64 (``camera_from_settings``)."""
+def orbit_settings(settings: CameraSettings, n: int) -> list[CameraSettings]:
+    """The settings of ``n`` views circling ``settings.lookat`` about the ``vup`` axis, each at
+    the scene camera's distance from ``lookat`` and height along ``vup``; view 0 is
+    ``settings`` itself."""
     n = _count("n", n)
     lookfrom, lookat, vup = (
         np.asarray(x, np.float64) for x in (settings.lookfrom, settings.lookat, settings.vup)
@@ -91,25 +101,52 @@ def orbit_cameras(settings: CameraSettings, n: int) -> Camera:
     axis = vup / np.linalg.norm(vup)
     offset = lookfrom - lookat
     radial = offset - np.dot(offset, axis) * axis
-    cameras = []
+    views = []
     for k in range(n):
         theta = 2 * math.pi * k / n
         turned = math.cos(theta) * radial + math.sin(theta) * np.cross(axis, radial)
         eye = lookfrom + (turned - radial)  # k = 0: turned == radial, so exactly lookfrom
-        view = dataclasses.replace(settings, lookfrom=tuple(float(x) for x in eye))
-        cameras.append(camera_from_settings(view))
-    return stack_cameras(cameras)
+        views.append(dataclasses.replace(settings, lookfrom=tuple(float(x) for x in eye)))
+    return views
+
+
+def orbit_cameras(settings: CameraSettings, n: int) -> Camera:
+    """The cameras ``[n, ...]`` of ``orbit_settings``, computed in float64
+    (``camera_from_settings``); camera 0 is ``settings``' own, bit for bit."""
+    return stack_cameras([camera_from_settings(v) for v in orbit_settings(settings, n)])
 
 
 # --- cameras from JSON ------------------------------------------------------------------------
 
 
 def _read_list(source) -> tuple[list, str]:
-    """The decoded list and the prefix its errors carry (the file name, for a file)."""
+    """The decoded list and the prefix its errors carry (the file name, for a file). A file
+    (or ``"-"``, standard input) holds a JSON list, or JSON Lines: one camera object a line."""
     if not isinstance(source, (str, os.PathLike)):
         return source, ""
-    obj = read_json_file(source, "cameras")
-    return obj, f"{Path(source)}: "
+    if str(source) == "-":
+        return _json_lines(sys.stdin.read(), "<stdin>"), "<stdin>: "
+    path = Path(source)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return read_json_file(source, "cameras"), f"{path}: "  # its errors name the file
+    if text.lstrip().startswith("["):
+        return read_json_file(source, "cameras"), f"{path}: "
+    return _json_lines(text, str(path)), f"{path}: "
+
+
+def _json_lines(text: str, source: str) -> list:
+    """One JSON value per non-blank line (JSON Lines); errors name the line."""
+    out = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError as err:
+            raise SceneError(f"{source}: line {number}: not JSON ({err.msg})") from None
+    return out
 
 
 def _entry_settings(entry: Any, name: str, base_doc: dict, base: CameraSettings):
@@ -142,8 +179,8 @@ def _entry_settings(entry: Any, name: str, base_doc: dict, base: CameraSettings)
 def camera_settings_from_json(
     source: str | os.PathLike | Sequence[Any], base: CameraSettings
 ) -> list[CameraSettings]:
-    """The settings of every camera in ``source`` (a JSON file holding a list, or the decoded
-    list): ``base`` with each object's keys (``lookfrom``, ``lookat``, ``vup``, ``vfov``,
+    """The settings of every camera in ``source`` (a JSON file holding a list, a JSON Lines file
+    or stream (``"-"``: standard input) of camera objects, or the decoded list): ``base`` with each object's keys (``lookfrom``, ``lookat``, ``vup``, ``vfov``,
     ``defocus_angle``, ``focus_dist``; the image size too, the same for all) replaced.
     ``SceneError`` names the entry and key: ``cameras[2].vfov: must be between ...``."""
     obj, prefix = _read_list(source)
@@ -285,11 +322,13 @@ def loop_render(
 
 
 class Frames(NamedTuple):
-    """What ``write_frames`` wrote."""
+    """What ``write_frames`` wrote (None: not asked for)."""
 
-    frames: tuple[Path, ...]  # <name>_000.png, <name>_001.png, ...
-    gif: Path  # <name>.gif
-    sheet: Path  # <name>_sheet.png
+    frames: tuple[Path, ...]  # <name>_000.png, <name>_001.png, ... (empty without PNGs)
+    gif: Path | None  # <name>.gif
+    sheet: Path | None  # <name>_sheet.png
+    linear: tuple[Path, ...] = ()  # <name>_000.npy, <name>_000.exr, ...
+    manifest: Path | None = None  # <name>.json
 
 
 def sheet_grid(n: int) -> tuple[int, int]:
@@ -327,12 +366,72 @@ def _gif_bytes(images: np.ndarray, duration_ms: int) -> bytes:
     return buffer.getvalue()
 
 
+LINEAR_FORMATS = ("npy", "exr")
+"""Linear per-frame outputs: ``.npy`` (float32 ``[H, W, 3]``), ``.exr`` (float32 RGB, the
+``exr`` extra)."""
+
+
+def linear_formats(text: str) -> tuple[str, ...]:
+    """``"npy,exr"`` as ``("npy", "exr")``; ``ValueError`` names an unknown format, or an EXR
+    request without the ``exr`` extra installed."""
+    formats = tuple(dict.fromkeys(f.strip() for f in str(text).split(",") if f.strip()))
+    if not formats:
+        raise ValueError(f"expected one or more of {', '.join(LINEAR_FORMATS)}, got {text!r}")
+    for fmt in formats:
+        if fmt not in LINEAR_FORMATS:
+            raise ValueError(f"unknown format {fmt!r}{_suggest(fmt, LINEAR_FORMATS)}")
+    if "exr" in formats:
+        try:
+            import OpenEXR  # noqa: F401
+        except ImportError:
+            raise ValueError("exr needs the exr extra: pip install 'raytrace[exr]'") from None
+    return formats
+
+
+def save_exr(image: ArrayLike, path: str | os.PathLike) -> None:
+    """Write a linear image ``[H, W, 3]`` as float32 RGB OpenEXR (ZIP), atomically."""
+    try:
+        import OpenEXR
+    except ImportError as err:
+        raise ImportError("EXR output needs the exr extra: pip install 'raytrace[exr]'") from err
+    rgb = np.ascontiguousarray(np.asarray(image, np.float32))
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".exr")
+    os.close(fd)
+    try:
+        header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+        with OpenEXR.File(header, {"RGB": rgb}) as f:
+            f.write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _save_npy(image, path: Path) -> None:
+    buffer = io.BytesIO()
+    np.save(buffer, np.asarray(image, np.float32))
+    write_atomic(path, buffer.getvalue())
+
+
 def write_frames(
-    images: ArrayLike, out_dir: str | os.PathLike, name: str, *, duration_ms: int = 100
+    images: ArrayLike,
+    out_dir: str | os.PathLike,
+    name: str,
+    *,
+    duration_ms: int = 100,
+    png: bool = True,
+    gif: bool = True,
+    sheet: bool = True,
+    linear: Sequence[str] = (),
+    manifest: Manifest | None = None,
 ) -> Frames:
     """Write linear frames ``[B, H, W, 3]`` into ``out_dir`` (created if missing): one
     gamma-corrected PNG per frame (``<name>_000.png``, ...), an animated GIF looping forever
-    (``<name>.gif``, ``duration_ms`` per frame) and a contact sheet (``<name>_sheet.png``).
+    (``<name>.gif``, ``duration_ms`` per frame) and a contact sheet (``<name>_sheet.png``), each
+    unless turned off; the linear frames in each of ``linear`` (``"npy"``, ``"exr"``:
+    ``<name>_000.npy``, ...); and, given a ``manifest`` (``make_manifest``), ``<name>.json``
+    naming every file written.
 
     Every file is written atomically (a temporary file beside it, renamed into place), and if
     one fails the ones already written are removed. Pillow merges consecutive frames that are
@@ -344,20 +443,53 @@ def write_frames(
     if not np.all(np.isfinite(x)):
         raise ValueError(f"the frames hold {int(np.sum(~np.isfinite(x)))} non-finite values")
     _count("duration_ms", duration_ms)
+    linear = tuple(linear)
+    for fmt in linear:
+        if fmt not in LINEAR_FORMATS:
+            raise ValueError(f"linear: unknown format {fmt!r}{_suggest(str(fmt), LINEAR_FORMATS)}")
+    if manifest is not None and len(manifest.frames) != x.shape[0]:
+        raise ValueError(f"the manifest lists {len(manifest.frames)} frames, not {x.shape[0]}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     digits = max(3, len(str(x.shape[0] - 1)))
-    frames = tuple(out_dir / f"{name}_{k:0{digits}d}.png" for k in range(x.shape[0]))
-    gif, sheet = out_dir / f"{name}.gif", out_dir / f"{name}_sheet.png"
+    stems = [f"{name}_{k:0{digits}d}" for k in range(x.shape[0])]
+    frames = tuple(out_dir / f"{stem}.png" for stem in stems) if png else ()
+    linear_paths = {fmt: [out_dir / f"{stem}.{fmt}" for stem in stems] for fmt in linear}
+    gif_path = out_dir / f"{name}.gif" if gif else None
+    sheet_path = out_dir / f"{name}_sheet.png" if sheet else None
+    manifest_path = out_dir / f"{name}.json" if manifest is not None else None
     written: list[Path] = []
     try:
-        for frame, path in zip(x, frames, strict=True):
+        for frame, path in zip(x, frames):
             save_png(frame, path)
             written.append(path)
-        write_atomic(gif, _gif_bytes(x, duration_ms))
-        written.append(gif)
-        save_png(contact_sheet(x), sheet)
-        written.append(sheet)
+        for fmt, paths in linear_paths.items():
+            for frame, path in zip(x, paths, strict=True):
+                (_save_npy if fmt == "npy" else save_exr)(frame, path)
+                written.append(path)
+        if gif_path is not None:
+            write_atomic(gif_path, _gif_bytes(x, duration_ms))
+            written.append(gif_path)
+        if sheet_path is not None:
+            save_png(contact_sheet(x), sheet_path)
+            written.append(sheet_path)
+        if manifest_path is not None:
+            files = Manifest(
+                **{
+                    **manifest._asdict(),
+                    "gif": gif_path.name if gif_path else None,
+                    "sheet": sheet_path.name if sheet_path else None,
+                    "frames": tuple(
+                        record._replace(
+                            png=frames[k].name if png else None,
+                            linear={fmt: paths[k].name for fmt, paths in linear_paths.items()},
+                        )
+                        for k, record in enumerate(manifest.frames)
+                    ),
+                }
+            )
+            write_manifest(files, manifest_path)
+            written.append(manifest_path)
     except BaseException:
         for path in written:
             try:
@@ -365,21 +497,229 @@ def write_frames(
             except OSError:
                 pass
         raise
-    return Frames(frames, gif, sheet)
+    flat = tuple(p for paths in linear_paths.values() for p in paths)
+    return Frames(frames, gif_path, sheet_path, flat, manifest_path)
+
+
+# --- the manifest -----------------------------------------------------------------------------
+
+MANIFEST_FORMAT = "raytrace-batch/1"
+
+
+class FrameRecord(NamedTuple):
+    """One frame of a manifest: its files (names in the manifest's folder; None or empty where
+    not written), its camera (the scene format's keys), samples per pixel, the seed and the key
+    it drew from (``fold_in(key(seed), index)``), and its share of the render's seconds."""
+
+    index: int
+    camera: dict
+    samples_per_pixel: int
+    seed: int
+    key: str
+    seconds: float
+    png: str | None = None
+    linear: dict | None = None
+
+
+class Manifest(NamedTuple):
+    """``<name>.json``: what a batch rendered and wrote, for a pipeline to read."""
+
+    scene: str
+    image_width: int
+    image_height: int
+    max_depth: int
+    frames: tuple[FrameRecord, ...]
+    gif: str | None = None
+    sheet: str | None = None
+    format: str = MANIFEST_FORMAT
+
+
+def _camera_doc(settings: CameraSettings) -> dict:
+    doc = scene_to_dict(Scene(settings, ()))["camera"]
+    return {k: doc[k] for k in VIEW_KEYS}
+
+
+def make_manifest(
+    name: str, settings: Sequence[CameraSettings], seed: int, seconds: Sequence[float],
+    samples_per_pixel: int, max_depth: int,
+) -> Manifest:  # fmt: skip
+    """The manifest of frames rendered from ``settings`` with ``jax.random.key(seed)`` (frame
+    ``b`` from ``fold_in(key, b)``, as ``render_batch`` draws), each taking ``seconds[b]``."""
+    frames = tuple(
+        FrameRecord(
+            b,
+            _camera_doc(s),
+            int(samples_per_pixel),
+            int(seed),
+            f"fold_in(key({int(seed)}), {b})",
+            float(t),
+        )
+        for b, (s, t) in enumerate(zip(settings, seconds, strict=True))
+    )
+    first = settings[0]
+    return Manifest(name, first.image_width, first.image_height, int(max_depth), frames)
+
+
+def write_manifest(manifest: Manifest, path: str | os.PathLike) -> None:
+    """Write ``manifest`` as JSON, atomically."""
+    doc = manifest._asdict()
+    doc["frames"] = [f._asdict() for f in manifest.frames]
+    write_atomic(Path(path), (json.dumps(doc, indent=1) + "\n").encode("utf-8"))
+
+
+def read_manifest(path: str | os.PathLike) -> Manifest:
+    """A manifest written by ``write_manifest`` (or ``raytrace batch --manifest``)."""
+    doc = read_json_file(path, "manifest")
+    if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT:
+        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise SceneError(f"{path}: format: expected {MANIFEST_FORMAT!r}, got {got!r}")
+    try:
+        frames = tuple(FrameRecord(**f) for f in doc["frames"])
+        return Manifest(**{**doc, "frames": frames})
+    except (KeyError, TypeError) as err:
+        raise SceneError(f"{path}: not a batch manifest ({err})") from None
+
+
+# --- rendering many views, in calls the kernel can count ------------------------------------
+
+MAX_SAMPLES = 2**31 - 2**24
+"""The most samples one kernel call takes (its sample numbers are int32, and lanes overrun)."""
+
+
+class Chunk(NamedTuple):
+    """One kernel call of ``render_views``: ``cameras`` (their indices), ``spp`` of the
+    frame's samples, and which ``part`` of a frame split by samples it is (0 when not)."""
+
+    cameras: tuple[int, ...]
+    spp: int
+    part: int = 0
+
+
+def plan_chunks(n_cameras: int, pixels: int, spp: int, max_samples: int = MAX_SAMPLES):
+    """Calls of fewer than ``max_samples`` samples each: groups of whole cameras while a
+    camera fits, else each camera alone in parts of fewer samples per pixel."""
+    per_camera = pixels * spp
+    if per_camera < max_samples:
+        group = max(1, (max_samples - 1) // per_camera)
+        return [
+            Chunk(tuple(range(b, min(b + group, n_cameras))), spp)
+            for b in range(0, n_cameras, group)
+        ]
+    most = max(1, (max_samples - 1) // pixels)
+    if pixels >= max_samples:
+        raise ValueError(f"one sample per pixel of {pixels} pixels is already too many")
+    parts = -(-spp // most)
+    sizes = [spp // parts + (k < spp % parts) for k in range(parts)]
+    return [Chunk((b,), size, part) for b in range(n_cameras) for part, size in enumerate(sizes)]
+
+
+def render_views(
+    settings: Sequence[CameraSettings],
+    scene: Scene,
+    seed: int,
+    samples_per_pixel: int | None = None,
+    max_depth: int | None = None,
+    *,
+    max_samples: int = MAX_SAMPLES,
+    progress=None,
+) -> tuple[np.ndarray, list[float], RenderStats]:
+    """The frames ``[B, H, W, 3]`` of every camera in ``settings`` (one image size), their
+    seconds each, and the summed stats, in as many kernel calls as ``plan_chunks`` needs.
+
+    Frame ``b`` draws from ``fold_in(key(seed), b)`` whatever the grouping. A group is traced in
+    its first camera's frame of reference (``world.prepare``), and the random bounce directions
+    are drawn in that frame, so a frame in a later group has other samples than in one unsplit
+    call: those of its group, equally valid. A frame too big for one call is the weighted mean of
+    parts, part ``k`` drawing from ``fold_in(fold_in(key(seed), b), k)``.
+    """
+    settings = list(settings)
+    if not settings:
+        raise ValueError("no cameras to render")
+    spp = _count("samples_per_pixel", scene.camera.samples_per_pixel if samples_per_pixel is None
+                 else samples_per_pixel)  # fmt: skip
+    depth = scene.camera.max_depth if max_depth is None else max_depth
+    cameras = [camera_from_settings(s) for s in settings]
+    stack_cameras(cameras)  # one image size, or a clear error
+    width, height = settings[0].image_width, settings[0].image_height
+    key = jax.random.key(seed)
+    images = np.zeros((len(settings), height, width, 3), np.float64)
+    seconds = [0.0] * len(settings)
+    totals = [0.0, 0, 0, 0.0]
+    for chunk in plan_chunks(len(settings), width * height, spp, max_samples):
+        keys = [jax.random.fold_in(key, b) for b in chunk.cameras]
+        if chunk.spp != spp:  # a part of a frame split by samples
+            keys = [jax.random.fold_in(k, chunk.part) for k in keys]
+        group = stack_cameras([cameras[b] for b in chunk.cameras])
+        out, stats = render_batch_with_stats(
+            group, scene, None, chunk.spp, depth, keys=jnp.stack(keys), progress=progress
+        )
+        for i, b in enumerate(chunk.cameras):
+            images[b] += np.asarray(out[i], np.float64) * (chunk.spp / spp)
+            seconds[b] += stats.seconds / len(chunk.cameras)
+        totals = [totals[0] + stats.seconds, totals[1] + stats.segments,
+                  totals[2] + stats.samples, totals[3] + stats.compile_seconds]  # fmt: skip
+    return images.astype(np.float32), seconds, RenderStats(*totals)
+
+
+def run_batch(
+    scene: Scene,
+    name: str,
+    settings: Sequence[CameraSettings],
+    out_dir: str | os.PathLike,
+    *,
+    seed: int = 0,
+    png: bool = True,
+    gif: bool = True,
+    sheet: bool = True,
+    linear: Sequence[str] = (),
+    manifest: bool = True,
+    progress=None,
+    max_samples: int = MAX_SAMPLES,
+) -> tuple[Frames, RenderStats]:
+    """``render_views`` then ``write_frames`` (with the manifest unless ``manifest=False``):
+    what ``raytrace batch`` does."""
+    c = scene.camera
+    images, seconds, stats = render_views(
+        settings, scene, seed, c.samples_per_pixel, c.max_depth, max_samples=max_samples,
+        progress=progress,
+    )  # fmt: skip
+    record = (
+        make_manifest(name, settings, seed, seconds, c.samples_per_pixel, c.max_depth)
+        if manifest
+        else None
+    )
+    frames = write_frames(images, out_dir, name, png=png, gif=gif, sheet=sheet, linear=linear,
+                          manifest=record)  # fmt: skip
+    return frames, stats
 
 
 __all__ = [
+    "LINEAR_FORMATS",
+    "MANIFEST_FORMAT",
+    "MAX_SAMPLES",
     "SIZE_KEYS",
     "VIEW_KEYS",
+    "Chunk",
+    "FrameRecord",
     "Frames",
+    "Manifest",
     "camera_settings_from_json",
     "cameras_from_json",
     "contact_sheet",
+    "linear_formats",
     "loop_render",
+    "make_manifest",
     "orbit_cameras",
+    "orbit_settings",
+    "plan_chunks",
+    "read_manifest",
     "render_batch_with_stats",
     "render_seeds",
+    "render_views",
+    "run_batch",
+    "save_exr",
     "sheet_grid",
     "stack_cameras",
     "write_frames",
+    "write_manifest",
 ]

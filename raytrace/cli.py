@@ -20,7 +20,14 @@ import jax
 
 from . import __version__
 from ._devices import use_all_cpu_cores
-from .batch import cameras_from_json, orbit_cameras, render_batch_with_stats, write_frames
+from .batch import (
+    camera_settings_from_json,
+    linear_formats,
+    make_manifest,
+    orbit_settings,
+    render_views,
+    write_frames,
+)
 from .cache import enable_compilation_cache
 from .files import write_atomic
 from .image import save_linear, save_png
@@ -305,7 +312,8 @@ def _add_batch_parser(commands, scene_flags) -> _Parser:
         "an orbit around the scene's lookat, or the cameras of a JSON file (a list of objects "
         "with the scene format's camera keys lookfrom, lookat, vup, vfov, defocus_angle, "
         "focus_dist; an image size there wins over --width). Writes DIR/<scene>_000.png ..., "
-        "DIR/<scene>.gif and DIR/<scene>_sheet.png.",
+        "DIR/<scene>.gif, DIR/<scene>_sheet.png and the manifest DIR/<scene>.json. A batch of "
+        "more than 2^31 samples is rendered in several calls by itself.",
     )
     views = batch.add_mutually_exclusive_group()
     views.add_argument(
@@ -313,8 +321,27 @@ def _add_batch_parser(commands, scene_flags) -> _Parser:
         metavar="N",
         help="N views circling the scene's lookat about vup, at its camera's distance and height",
     )
-    views.add_argument("--cameras", metavar="FILE.json", help="the views of a JSON list of cameras")
+    views.add_argument(
+        "--cameras",
+        metavar="FILE",
+        help="the views of a JSON list of cameras, or of JSON Lines (one camera object a line; "
+        "'-' reads them from standard input)",
+    )
     batch.add_argument("--out", metavar="DIR", help="the folder to write (default <scene>_frames)")
+    batch.add_argument(
+        "--linear",
+        metavar="FORMATS",
+        help="also write each frame's linear radiance: npy (float32 [H, W, 3]) and/or exr "
+        "(float32 OpenEXR, the exr extra), e.g. --linear npy,exr",
+    )
+    batch.add_argument("--no-png", action="store_true", help="write no per-frame PNGs")
+    batch.add_argument("--no-gif", action="store_true", help="write no animated GIF")
+    batch.add_argument("--no-sheet", action="store_true", help="write no contact sheet")
+    batch.add_argument(
+        "--no-manifest",
+        action="store_true",
+        help="write no DIR/<scene>.json (each frame's files, camera, spp, seed and seconds)",
+    )
     batch.set_defaults(func=_batch)
     return batch
 
@@ -557,23 +584,23 @@ def _batch(args: argparse.Namespace) -> int:
     seed = _seed(args.seed)
     if args.orbit is not None:
         n = _flag_count("--orbit", args.orbit)
-        c = scene.camera
-        if n * c.samples_per_pixel * c.image_width * c.image_height >= 2**31:  # before any work
-            raise UsageError(
-                f"--orbit: {n} views of {c.image_width}x{c.image_height} at "
-                f"{c.samples_per_pixel} spp is more than 2^31 samples in one batch"
-            )
         try:
-            cameras = orbit_cameras(scene.camera, n)
+            settings = orbit_settings(scene.camera, n)
         except ValueError as err:
             raise UsageError(f"--orbit: {err}") from None
     elif args.cameras is not None:
         try:
-            cameras = cameras_from_json(args.cameras, scene.camera)
+            settings = camera_settings_from_json(args.cameras, scene.camera)
         except SceneError as err:
             raise UsageError(f"--cameras: {err}") from None
     else:
         raise UsageError("--orbit/--cameras: give one of them (--orbit N or --cameras FILE.json)")
+    try:
+        linear = () if args.linear is None else linear_formats(args.linear)
+    except ValueError as err:
+        raise UsageError(f"--linear: {err}") from None
+    if args.no_png and args.no_gif and args.no_sheet and args.no_manifest and not linear:
+        raise UsageError("--no-png/--no-gif/--no-sheet/--no-manifest: nothing left to write")
     out = Path(f"{name}_frames" if args.out is None else args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out: {str(out)!r} exists and is not a folder")
@@ -585,26 +612,29 @@ def _batch(args: argparse.Namespace) -> int:
 
     camera = scene.camera
     progress = TerminalLine(sys.stderr) if args.progress or sys.stderr.isatty() else None
-    try:
-        images, stats = render_batch_with_stats(
-            cameras,
-            scene,
-            jax.random.key(seed),
-            camera.samples_per_pixel,
-            camera.max_depth,
-            progress=progress,
+    try:  # more than 2^31 samples: render_views splits the work into calls by itself
+        images, seconds, stats = render_views(
+            settings, scene, seed, camera.samples_per_pixel, camera.max_depth, progress=progress
         )
-    except ValueError as err:  # a render the library refuses (e.g. over 2^31 samples)
+    except ValueError as err:  # a render the library refuses
         raise UsageError(str(err)) from None
     except KeyboardInterrupt:
         if progress is not None and progress.in_place and progress.width:
             sys.stderr.write("\n")
         raise
 
+    manifest = None
+    if not args.no_manifest:
+        manifest = make_manifest(
+            name, settings, seed, seconds, camera.samples_per_pixel, camera.max_depth
+        )
     created = not out.exists()  # the folder is made only now, and taken back on failure
     try:
         out.mkdir(exist_ok=True)
-        frames = write_frames(images, out, name)  # all files or none
+        frames = write_frames(  # all files or none
+            images, out, name, png=not args.no_png, gif=not args.no_gif,
+            sheet=not args.no_sheet, linear=linear, manifest=manifest,
+        )  # fmt: skip
     except BaseException as err:
         if created:
             try:
@@ -615,11 +645,16 @@ def _batch(args: argparse.Namespace) -> int:
             raise
         print(f"raytrace: error: cannot write in {str(out)!r}: {err}", file=sys.stderr)
         return 1
-    n, first, last = len(frames.frames), frames.frames[0], frames.frames[-1]
-    pngs = f"1 frame {first}" if n == 1 else f"{n} frames {first} ... {last}"
+    n = len(settings)
+    parts = []
+    for kind, paths in (("frames", frames.frames), ("linear frames", frames.linear)):
+        if paths:
+            one = kind[:-1] if n == 1 else kind
+            parts.append(f"{n} {one} {paths[0]}" + ("" if len(paths) == 1 else f" ... {paths[-1]}"))
+    parts += [str(p) for p in (frames.gif, frames.sheet, frames.manifest) if p is not None]
+    wrote = ", ".join(parts[:-1]) + (" and " if len(parts) > 1 else "") + parts[-1]
     print(
-        f"wrote {pngs}, "
-        f"{frames.gif} and {frames.sheet} ({cameras.image_width}x{cameras.image_height}, "
+        f"wrote {wrote} ({settings[0].image_width}x{settings[0].image_height}, "
         f"{camera.samples_per_pixel} spp; render {stats.seconds:.2f} s, "
         f"{per_second(stats.rays_per_second, 'rays')}; compile {stats.compile_seconds:.2f} s; "
         f"{_peak_memory()})"

@@ -233,6 +233,105 @@ def test_write_frames_png_gif_and_sheet(tmp_path):
     assert len(list(out.iterdir())) == 7
 
 
+def test_write_frames_linear_and_only_what_is_asked(tmp_path):
+    import OpenEXR
+
+    rng = np.random.default_rng(1)
+    frames = rng.uniform(0.0, 3.0, (2, 4, 6, 3)).astype(np.float32)  # linear: above 1 too
+    paths = batch.write_frames(
+        frames, tmp_path, "f", png=False, gif=False, sheet=False, linear=("npy", "exr")
+    )
+    assert paths.frames == () and paths.gif is None and paths.sheet is None
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["f_000.npy", "f_001.npy", "f_000.exr", "f_001.exr"]
+    )
+    for k in range(2):
+        np.testing.assert_array_equal(np.load(tmp_path / f"f_{k:03d}.npy"), frames[k])
+        with OpenEXR.File(str(tmp_path / f"f_{k:03d}.exr")) as exr:
+            np.testing.assert_array_equal(exr.channels()["RGB"].pixels, frames[k])
+    with pytest.raises(ValueError, match="'png'"):
+        batch.write_frames(frames, tmp_path, "g", linear=("png",))
+
+
+def test_manifest_round_trips_and_names_every_file(tmp_path):
+    scene = tiny_scene(samples_per_pixel=2, max_depth=3)
+    settings = batch.orbit_settings(scene.camera, 3)
+    frames, stats = batch.run_batch(scene, "spin", settings, tmp_path, seed=7, linear=("npy",))
+    manifest = batch.read_manifest(frames.manifest)
+    again = tmp_path / "again.json"
+    batch.write_manifest(manifest, again)
+    assert batch.read_manifest(again) == manifest
+    assert manifest.format == "raytrace-batch/1"
+    assert (manifest.image_width, manifest.image_height, manifest.max_depth) == (16, 9, 3)
+    assert (manifest.gif, manifest.sheet) == ("spin.gif", "spin_sheet.png")
+    images = rt.render_batch(batch.orbit_cameras(scene.camera, 3), scene, jax.random.key(7))
+    for b, record in enumerate(manifest.frames):
+        assert record.index == b and record.samples_per_pixel == 2 and record.seed == 7
+        assert record.key == f"fold_in(key(7), {b})"
+        assert record.camera["lookfrom"] == list(settings[b].lookfrom)
+        assert record.camera["vfov"] == settings[b].vfov
+        assert record.seconds > 0
+        assert (tmp_path / record.png).is_file()
+        linear = np.load(tmp_path / record.linear["npy"])
+        np.testing.assert_allclose(linear, images[b], atol=1e-5)  # what the manifest says
+    assert abs(sum(r.seconds for r in manifest.frames) - stats.seconds) < 1e-6
+    (tmp_path / "bad.json").write_text('{"format": "raytrace-scene/1"}')
+    with pytest.raises(rt.SceneError, match="raytrace-batch/1"):
+        batch.read_manifest(tmp_path / "bad.json")
+
+
+def test_work_past_the_sample_limit_is_split_by_itself():
+    scene = tiny_scene(samples_per_pixel=4, max_depth=3)  # 144 pixels, 576 samples a camera
+    settings = batch.orbit_settings(scene.camera, 3)
+    whole, _, _ = batch.render_views(settings, scene, 5)
+    # Groups of whole cameras: frame b still draws from fold_in(key, b).
+    assert batch.plan_chunks(3, 144, 4, max_samples=1200) == [
+        batch.Chunk((0, 1), 4),
+        batch.Chunk((2,), 4),
+    ]
+    grouped, seconds, stats = batch.render_views(settings, scene, 5, max_samples=1200)
+    np.testing.assert_allclose(grouped[:2], whole[:2], atol=1e-5)
+    # A group is traced in its first camera's frame: frame 2 is camera 2 rendered alone.
+    alone = rt.render(rt.camera_from_settings(settings[2]), scene,
+                      jax.random.fold_in(jax.random.key(5), 2))  # fmt: skip
+    np.testing.assert_allclose(grouped[2], alone, atol=1e-5)
+    assert stats.samples == 3 * 576 and len(seconds) == 3
+    # A camera too big for one call: parts of fewer samples, averaged by their weight.
+    assert batch.plan_chunks(1, 144, 4, max_samples=300) == [
+        batch.Chunk((0,), 2, 0),
+        batch.Chunk((0,), 2, 1),
+    ]
+    split, _, stats = batch.render_views(settings[:1], scene, 5, max_samples=300)
+    key = jax.random.fold_in(jax.random.key(5), 0)
+    cams = batch.stack_cameras([rt.camera_from_settings(settings[0])])
+    parts = [
+        batch.render_batch_with_stats(
+            cams, scene, None, 2, 3, keys=jax.random.fold_in(key, k)[None]
+        )[0][0]
+        for k in range(2)
+    ]
+    np.testing.assert_allclose(split[0], (parts[0] + parts[1]) / 2, atol=1e-6)
+    assert stats.samples == 576
+
+
+def test_cameras_as_json_lines_from_a_file_or_stdin(tmp_path, monkeypatch):
+    import io
+
+    base = tiny_scene().camera
+    lines = '{"lookfrom": [3, 3, 2]}\n\n{"vfov": 40}\n'
+    path = tmp_path / "cams.jsonl"
+    path.write_text(lines)
+    from_file = batch.camera_settings_from_json(path, base)
+    monkeypatch.setattr("sys.stdin", io.StringIO(lines))
+    from_stdin = batch.camera_settings_from_json("-", base)
+    assert from_file == from_stdin
+    assert [s.vfov for s in from_file] == [base.vfov, 40.0]
+    assert from_file[0].lookfrom == (3.0, 3.0, 2.0)
+    monkeypatch.setattr("sys.stdin", io.StringIO('{"vfov": 30}\n[1, 2\n'))
+    with pytest.raises(rt.SceneError, match="<stdin>: line 2"):
+        batch.camera_settings_from_json("-", base)
+
+
 def test_write_frames_all_or_nothing(tmp_path, monkeypatch):
     frames = np.full((3, 2, 2, 3), 0.5, np.float32)
 
@@ -265,7 +364,8 @@ def _run(capsys, argv):
 
 
 def _names(folder: Path, n: int, name="lesson_camera"):
-    return sorted([f"{name}_{k:03d}.png" for k in range(n)] + [f"{name}.gif", f"{name}_sheet.png"])
+    frames = [f"{name}_{k:03d}.png" for k in range(n)]
+    return sorted(frames + [f"{name}.gif", f"{name}_sheet.png", f"{name}.json"])
 
 
 def test_batch_orbit_writes_frames_gif_and_sheet(run_dir, capsys):
@@ -276,7 +376,10 @@ def test_batch_orbit_writes_frames_gif_and_sheet(run_dir, capsys):
     assert out.startswith(
         "wrote 3 frames spin/lesson_camera_000.png ... spin/lesson_camera_002.png"
     )
-    assert "spin/lesson_camera.gif and spin/lesson_camera_sheet.png (16x9, 2 spp; render " in out
+    assert (
+        "spin/lesson_camera.gif, spin/lesson_camera_sheet.png and spin/lesson_camera.json "
+        "(16x9, 2 spp; render " in out
+    )
     assert "rays/s" in out
     folder = run_dir / "spin"
     assert sorted(p.name for p in folder.iterdir()) == _names(folder, 3)
@@ -343,8 +446,16 @@ BAD = [
     (["batch", "lesson_camra", "--orbit", "3"], "did you mean 'lesson_camera'?"),
     (["batch", "--orbit", "3", "--out", "nowhere/frames"], "--out"),
     (lambda t: ["batch", "--orbit", "3", "--out", _cameras_file(t, [{}])], "--out"),
-    (["batch", "--orbit", "3", "--spp", "100000000"], "2^31"),
-    (["batch", "--orbit", "1000000000", "--width", "4"], "--orbit: 1000000000 views of 4x2"),
+    (["batch", "--orbit", "3", "--linear", "tiff"], "--linear: unknown format 'tiff'"),
+    (["batch", "--orbit", "3", "--linear", ","], "--linear"),
+    (
+        ["batch", "--orbit", "3", "--no-png", "--no-gif", "--no-sheet", "--no-manifest"],
+        "nothing left to write",
+    ),
+    (
+        lambda t: ["batch", "--cameras", _cameras_file(t, '{"vfov": 30}\n{"vfov"', "c.jsonl")],
+        "line 2",
+    ),
 ]
 
 
@@ -364,7 +475,7 @@ def test_batch_interrupted_or_failing_write_leaves_nothing(run_dir, capsys, monk
         raise KeyboardInterrupt
 
     with monkeypatch.context() as patch:
-        patch.setattr(cli, "render_batch_with_stats", interrupted)
+        patch.setattr(batch, "render_batch_with_stats", interrupted)
         status, out, err = _run(capsys, ["batch", "--orbit", "3", *TINY])
     assert status == 130 and out == "" and len(err.splitlines()) == 1
     assert list(run_dir.iterdir()) == []
