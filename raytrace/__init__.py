@@ -8,7 +8,9 @@ from ._devices import use_all_cpu_cores as use_all_cpu_cores
 from .batch import cameras_from_json as cameras_from_json
 from .batch import loop_render as loop_render
 from .batch import orbit_cameras as orbit_cameras
+from .batch import read_manifest as read_manifest
 from .batch import render_seeds as render_seeds
+from .batch import render_views as render_views
 from .batch import write_frames as write_frames
 from .cache import enable_compilation_cache as enable_compilation_cache
 from .camera import Camera as Camera
@@ -16,6 +18,10 @@ from .camera import camera_basis as camera_basis
 from .camera import get_ray as get_ray
 from .camera import image_height_for as image_height_for
 from .camera import initialize as initialize
+from .differentiable import SceneParams as SceneParams
+from .differentiable import render_differentiable as render_differentiable
+from .differentiable import render_warped as render_warped
+from .differentiable import scene_params as scene_params
 from .hittable import HitRecord as HitRecord
 from .hittable import Interval as Interval
 from .hittable import ShapeKind as ShapeKind
@@ -26,6 +32,7 @@ from .image import save_linear as save_linear
 from .image import save_png as save_png
 from .image import show as show
 from .image import to_uint8 as to_uint8
+from .interactive import interactive as interactive
 from .kinds import MaterialKind as MaterialKind
 from .kinds import register_material as register_material
 from .kinds import scatter as scatter
