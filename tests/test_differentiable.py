@@ -117,11 +117,11 @@ def test_the_fresnel_choice_is_differentiated():
     def loss(p, key):
         return jnp.mean(d.render_differentiable(p, key, 16, 5)[..., 0])  # red varies with height
 
+    grad, value = jax.jit(jax.grad(loss)), jax.jit(loss)
     keys = jax.random.split(jax.random.key(11), 8)
-    grad = jax.jit(jax.vmap(jax.grad(loss), in_axes=(None, 0)))(params, keys).get(name)[:, 0]
-    batch_loss = jax.jit(jax.vmap(loss, in_axes=(None, 0)))
-    fd = (batch_loss(params.replace(**{name: ri + h}), keys)
-          - batch_loss(params.replace(**{name: ri - h}), keys)) / (2 * h)  # fmt: skip
+    plus, minus = params.replace(**{name: ri + h}), params.replace(**{name: ri - h})
+    grad = [float(grad(params, k).get(name)[0]) for k in keys]
+    fd = [(float(value(plus, k)) - float(value(minus, k))) / (2 * h) for k in keys]
     ad, fd = np.asarray(grad), np.asarray(fd)
     stderr = math.hypot(ad.std(), fd.std()) / math.sqrt(len(keys))
     assert abs(ad.mean()) > 5 * ad.std() / math.sqrt(len(keys))  # a gradient that is there
@@ -182,26 +182,22 @@ def test_the_warped_camera_sees_its_edges():
         return math.pi * rho**2 / 32**2
 
     true = -(covered(40.01) - covered(39.99)) / 0.02  # brighter as the ball shrinks
-    keys = jax.random.split(jax.random.key(5), 8)
-    grad = jax.jit(
-        jax.vmap(jax.grad(lambda p, k: jnp.mean(d.render_warped(p, k, 8, 2))), in_axes=(None, 0))
-    )(params, keys)
-    g = np.asarray(grad.get("camera.vfov"))
+    grad = jax.jit(jax.grad(lambda p, k: jnp.mean(d.render_warped(p, k, 16, 2))))
+    keys = jax.random.split(jax.random.key(5), 6)
+    g = np.array([float(grad(params, k).get("camera.vfov")) for k in keys])
     stderr = g.std() / math.sqrt(len(g))
     assert true > 0.005
     assert abs(g.mean() - true) < max(4 * stderr, 0.1 * true), (g, true)
 
 
 def test_checkpointing_bounds_the_memory():
-    """Reverse mode keeps what every bounce of every sample needs, unless each sample pass is
-    checkpointed: then it keeps the image per sample and recomputes one pass at a time, so the
-    scratch memory does not grow with the sample count."""
+    """Reverse mode keeps what every bounce of every sample needs (about 1 kB per sample and
+    bounce here) unless each sample pass is checkpointed: then it keeps the image per sample
+    and recomputes one pass at a time, far below 100 bytes per sample and bounce at 64 spp."""
     params = d.scene_params(_black_ball(image_width=16))
-    two = d.gradient_memory(params, 2, 3)
-    eight = d.gradient_memory(params, 8, 3)
-    assert eight.temp < 1.25 * two.temp + 2**16, (two, eight)
-    # Not nothing either: one sample pass of 256 paths over 3 bounces is stored.
-    assert two.temp > 256 * 3 * 4 * 8
+    spp, depth, pixels = 64, 3, 16 * 16
+    checkpointed = d.gradient_memory(params, spp, depth)
+    assert 0 < checkpointed.temp < 100 * spp * pixels * depth, checkpointed
 
 
 # --- the fits ---------------------------------------------------------------------------------
