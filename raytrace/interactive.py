@@ -92,6 +92,9 @@ class Orbit:
         return self.lookat + view.distance * (math.cos(elev) * around + math.sin(elev) * self.axis)
 
 
+_initialize = jax.jit(initialize, static_argnames=("image_width", "image_height", "defocus"))
+
+
 @functools.cache
 def _one_pass(max_depth: int):
     @jax.jit
@@ -141,8 +144,8 @@ class Viewer:
     def camera(self) -> Camera:
         """The view's camera (float64, lens disk always on: no recompile at defocus 0)."""
         v, c = self.view, self.scene.camera
-        with jax.enable_x64(True):
-            camera = initialize(
+        with jax.enable_x64(True):  # jitted: op by op, initialize costs more than a frame
+            camera = _initialize(
                 image_width=c.image_width, image_height=c.image_height, vfov=np.float64(v.vfov),
                 lookfrom=self.orbit.lookfrom(v), lookat=self.orbit.lookat, vup=self.orbit.vup,
                 defocus_angle=np.float64(v.defocus_angle), focus_dist=np.float64(v.focus_dist),
