@@ -481,6 +481,31 @@ def gradient_memory(
     )
 
 
+def main(argv=None) -> int:
+    """``python -m raytrace.differentiable --memory``: the gradient's memory at 200x112,
+    16 spp, depth 8 (the lesson scene), with and without checkpointing."""
+    import argparse
+
+    from .scene import builtin_scene
+
+    parser = argparse.ArgumentParser(prog="python -m raytrace.differentiable")
+    parser.add_argument("--memory", action="store_true", help="print the gradient's memory")
+    args = parser.parse_args(argv)
+    if not args.memory:
+        parser.print_help()
+        return 0
+    params = scene_params(builtin_scene("lesson_camera").with_camera(image_width=200))
+    c = params.camera
+    for checkpoint in (True, False):
+        m = gradient_memory(params, 16, 8, checkpoint=checkpoint)
+        print(
+            f"grad of a loss on a {c.image_width}x{c.image_height} render, 16 spp, depth 8, "
+            f"checkpoint={checkpoint}: {m.temp / 2**20:.0f} MiB scratch, "
+            f"{m.total_mib:.0f} MiB in all (XLA memory_analysis of the compiled gradient)"
+        )
+    return 0
+
+
 __all__ = [
     "CAMERA_FIELDS",
     "CameraParams",
@@ -496,3 +521,7 @@ __all__ = [
     "render_warped",
     "scene_params",
 ]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
