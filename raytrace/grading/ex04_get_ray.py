@@ -222,7 +222,9 @@ def check_ray_other_camera(fn):
 
 def _mean_offset(fn):
     got = attempt(_through_pixel, fn, probe_camera(), 3, 2, 6)
-    return None if got is None else (np.nanmean(got[0]), np.nanmean(got[1]), np.ptp(got[0]))
+    if got is None or not np.all(np.isfinite(got)):  # rays that never reach the viewport
+        return None
+    return np.mean(got[0]), np.mean(got[1]), np.ptp(got[0])
 
 
 def ray_jitter_zero_one(fn):
