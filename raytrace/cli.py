@@ -645,12 +645,11 @@ def _batch(args: argparse.Namespace) -> int:
             raise
         print(f"raytrace: error: cannot write in {str(out)!r}: {err}", file=sys.stderr)
         return 1
-    n = len(settings)
     parts = []
-    for kind, paths in (("frames", frames.frames), ("linear frames", frames.linear)):
+    for kind, paths in (("frame", frames.frames), ("linear file", frames.linear)):
         if paths:
-            one = kind[:-1] if n == 1 else kind
-            parts.append(f"{n} {one} {paths[0]}" + ("" if len(paths) == 1 else f" ... {paths[-1]}"))
+            count = f"{len(paths)} {kind}" + ("" if len(paths) == 1 else "s")
+            parts.append(f"{count} {paths[0]}" + ("" if len(paths) == 1 else f" ... {paths[-1]}"))
     parts += [str(p) for p in (frames.gif, frames.sheet, frames.manifest) if p is not None]
     wrote = ", ".join(parts[:-1]) + (" and " if len(parts) > 1 else "") + parts[-1]
     print(

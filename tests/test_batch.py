@@ -410,6 +410,29 @@ def test_batch_cameras_file_default_folder_and_progress(run_dir, capsys):
     assert sorted(p.name for p in folder.iterdir()) == _names(folder, 3)
 
 
+def test_batch_for_a_pipeline_stdin_cameras_linear_frames_no_gif_or_sheet(
+    run_dir, capsys, monkeypatch
+):
+    import io
+
+    monkeypatch.setattr("sys.stdin", io.StringIO('{"lookfrom": [3, 3, 2]}\n{"vfov": 40}\n'))
+    argv = ["batch", "--cameras", "-", *TINY, "--linear", "npy", "--no-gif", "--no-sheet"]
+    status, out, err = _run(capsys, [*argv, "--out", "f"])
+    assert status == 0, err
+    assert out.startswith(
+        "wrote 2 frames f/lesson_camera_000.png ... f/lesson_camera_001.png, 2 linear files "
+        "f/lesson_camera_000.npy ... f/lesson_camera_001.npy and f/lesson_camera.json (16x9"
+    )
+    names = sorted(p.name for p in (run_dir / "f").iterdir())
+    assert names == sorted(
+        [f"lesson_camera_00{k}.{ext}" for k in range(2) for ext in ("png", "npy")]
+        + ["lesson_camera.json"]
+    )
+    manifest = batch.read_manifest(run_dir / "f" / "lesson_camera.json")
+    assert [f.camera["vfov"] for f in manifest.frames] == [20.0, 40.0]
+    assert manifest.gif is None and manifest.sheet is None
+
+
 # (argv, what the error line must name); a callable argv gets tmp_path for input files.
 BAD = [
     (["batch", "--orbit", "0"], "--orbit: expected a whole number >= 1"),
