@@ -130,7 +130,13 @@ class Answer:
 
 
 def execute(fn: Callable, op: str, args: tuple, axes=None, limit: int = LOOP_LIMIT) -> Any:
-    """Run ``fn`` as ``op`` says (``"call"``, ``"over"`` or ``"jit"``) on ``args``."""
+    """Run ``fn`` as ``op`` says (``"call"``, ``"over"`` or ``"jit"``) on ``args``.
+
+    A call runs exactly as written. A vmap is first tried compiled as one XLA program (vmap
+    traces the function once either way, so its Python runs the same), then as a plain vmap, then
+    one item at a time: op by op, JAX compiles every batched primitive on its own, which on a
+    loaded machine takes tens of seconds for what compiled takes one.
+    """
     import jax
     import numpy as np
 
@@ -140,17 +146,33 @@ def execute(fn: Callable, op: str, args: tuple, axes=None, limit: int = LOOP_LIM
         return jax.jit(fn)(*args)
     if op != "over":
         raise ValueError(f"unknown operation {op!r}")
-    try:
+
+    def vmapped():
         return jax.vmap(fn, in_axes=axes)(*args)
-    except (Delegated, KeyboardInterrupt, SystemExit):
-        raise
-    except Exception:  # noqa: BLE001 - not vmappable: call it one item at a time
+
+    def looped():
         count = min(len(a) for a, ax in zip(args, axes) if ax is not None)
         outs = [
             fn(*(a if ax is None else a[n] for a, ax in zip(args, axes)))
             for n in range(min(count, limit))
         ]
         return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *outs)
+
+    def compiled():
+        return jax.jit(lambda *a: jax.vmap(fn, in_axes=axes)(*a))(*args)
+
+    return _first_that_works(compiled, vmapped, looped)
+
+
+def _first_that_works(*tries: Callable):
+    for attempt in tries[:-1]:
+        try:
+            return attempt()
+        except (Delegated, KeyboardInterrupt, SystemExit):
+            raise
+        except Exception:  # noqa: BLE001, S112 - the next, plainer way decides
+            continue
+    return tries[-1]()
 
 
 def run_encoded(fn: Any, name: str, request: dict) -> dict:

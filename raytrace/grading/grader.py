@@ -32,6 +32,7 @@ from . import answer, plain, sandbox, submissions
 from .core import run_question, short
 from .notebooks import written_answers
 from .registry import exercise as exercise_questions
+from .worker import WALL_FACTOR
 
 TRIES = 3  # a submission whose sandbox or kernel fails to start is tried this many times
 STARTUP_SECONDS = 180.0  # for the sandbox and kernel to come up, before any student code runs
@@ -169,7 +170,7 @@ class Session:
         except OSError:
             self.lost = "the notebook's kernel stopped answering"
             return {"error": {"type": "TimedOut", "message": self.lost}}
-        got = self.receive(seconds + 30, lambda m: m.get("id") == ident)
+        got = self.receive(seconds * WALL_FACTOR + 30, lambda m: m.get("id") == ident)
         if got is None:
             return {"error": {"type": "TimedOut", "message": self.lost}}
         return got.get("reply")
@@ -234,7 +235,7 @@ def _run(data: bytes, exercise: str, options: Options):
             if hello is None:
                 raise GraderFailure("the sandbox or its kernel did not start", session.log_tail())
             cells = [c for c in json.loads(data).get("cells", []) if c.get("cell_type") == "code"]
-            budget = (len(cells) + 3) * (options.timeout + 10) + 120
+            budget = (len(cells) + 3) * (options.timeout * WALL_FACTOR + 10) + 120
             report = session.receive(budget, lambda m: m.get("event") == "cells")
             cell_errors, kernel_events = _cells_report(report or {})
             notes = []

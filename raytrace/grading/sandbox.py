@@ -241,6 +241,19 @@ def tree(root: int) -> list[int]:
     return found if os.path.exists(f"/proc/{root}") else []
 
 
+def cpu_seconds(pids: list[int]) -> float:
+    """CPU time used by ``pids`` and the children they have waited for (from /proc)."""
+    total = 0
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat", "rb") as f:
+                fields = f.read().rsplit(b")", 1)[1].split()
+            total += sum(int(x) for x in fields[11:15])  # utime, stime, cutime, cstime
+        except (OSError, ValueError, IndexError):
+            continue
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 def resident_mb(pid: int) -> float:
     try:
         with open(f"/proc/{pid}/statm", "rb") as f:

@@ -22,9 +22,11 @@ ports: kernels started at once can never pick the same port.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -33,6 +35,7 @@ from .core import short
 OUTPUT_LIMIT = 20_000  # characters of output kept per cell: a notebook that prints megabytes
 RESTARTS = 3  # how many times the kernel may die before the submission is given up on
 STARTUP_SECONDS = 150  # a loaded machine can take a minute to start a kernel (the grader waits 180)
+WALL_FACTOR = 4  # a cell or call may use --timeout seconds of CPU, and 4 times that of the clock
 
 
 def _client_class():
@@ -89,7 +92,8 @@ class Kernel:
             try:
                 for index, cell in enumerate(nb.cells):
                     current = index
-                    self.client.execute_cell(cell, index)
+                    with self._cpu_limit(self.timeout):
+                        self.client.execute_cell(cell, index)
                 self._execute(f"import raytrace.grading.serve as _rt_serve\n"
                               f"_rt_serve.start({str(self.folder)!r})", 60)  # fmt: skip
                 return self._cell_errors(nb)
@@ -107,7 +111,7 @@ class Kernel:
         self.nb = nb
         self.client = _client_class()(
             nb,
-            timeout=int(self.timeout),
+            timeout=int(self.timeout * WALL_FACTOR),
             allow_errors=True,
             interrupt_on_timeout=True,
             error_on_timeout={
@@ -152,16 +156,49 @@ class Kernel:
         import nbformat
 
         cell = nbformat.v4.new_code_cell(source)
-        self.client.timeout = max(1, round(seconds))
+        self.client.timeout = max(1, round(seconds * WALL_FACTOR))
         index = len(self.nb.cells)
         self.nb.cells.append(cell)
         try:
-            self.client.execute_cell(cell, index)
+            with self._cpu_limit(seconds):
+                self.client.execute_cell(cell, index)
         finally:
             self.nb.cells.pop()
             self.client.kept.pop(index, None)
-            self.client.timeout = int(self.timeout)
+            self.client.timeout = int(self.timeout * WALL_FACTOR)
         return cell
+
+    @contextlib.contextmanager
+    def _cpu_limit(self, seconds: float):
+        """Interrupt the kernel once its processes have used ``seconds`` of CPU in the block.
+
+        Time limits count CPU, not the clock: on a machine busy with other work a correct
+        function takes longer by the clock but not in CPU, and must not lose its points for
+        that. The clock still stops a cell that sleeps (``WALL_FACTOR`` times the limit)."""
+        from .sandbox import cpu_seconds, tree
+
+        try:
+            root = self.client.km.provisioner.process.pid
+        except AttributeError:  # no local process to measure: the clock alone applies
+            yield
+            return
+        start = cpu_seconds(tree(root))
+        done = threading.Event()
+
+        def watch():
+            while not done.wait(0.25):
+                if cpu_seconds(tree(root)) - start > seconds:
+                    with contextlib.suppress(Exception):
+                        self.client.km.interrupt_kernel()
+                    return
+
+        thread = threading.Thread(target=watch, daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            done.set()
+            thread.join()
 
     def call(self, request: dict) -> dict:
         """The reply to one request (plain data; never raises for what the student did)."""
