@@ -208,7 +208,8 @@ def _add_grade_parser(commands) -> _Parser:
     grade.add_argument("--csv", metavar="FILE", help="also write the class summary CSV here")
     grade.add_argument("--out", metavar="DIR", default="grades", help="output folder (grades)")
     grade.add_argument(
-        "--timeout", metavar="SECONDS", default="60", help="time limit of each cell and call (60)"
+        "--timeout", metavar="SECONDS", default="60",
+        help="CPU seconds each cell and call may use (60; by the clock, 4 times that)"
     )
     grade.add_argument(
         "--memory", metavar="MB", default="3072",
