@@ -48,12 +48,15 @@ def build_scene(spec):
         fuzz.append(min(m.get("fuzz", 0.0), 1.0))
         ri.append(m.get("refraction_index", 1.0))
     scene = mi.load_dict(shapes)
-    # Shape pointers are registry ids; map each to its sphere's row of the material table.
-    ids = [int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0]) for s in scene.shapes()]
-    rows = np.zeros(max(ids) + 1, np.int64)
-    for row, shape_id in enumerate(ids):
+    # Shape pointers are registry ids; map each to its sphere's row of the material table by
+    # the shape's name (scene.shapes() has its own order, not the file's).
+    pairs = [
+        (int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(s))[0]), int(s.id()[1:]))
+        for s in scene.shapes()
+    ]
+    rows = np.zeros(max(i for i, _ in pairs) + 1, np.int64)
+    for shape_id, row in pairs:
         rows[shape_id] = row
-    # scene.shapes() keeps the file's order of the sphere entries (sorted keys).
     table = {
         "kind": mi.UInt32(np.asarray(kinds, np.uint32)[rows]),
         "albedo": mi.Color3f(*(np.asarray(albedo, np.float32)[rows].T)),
@@ -159,8 +162,8 @@ def render(spec, scene, table, spp, seed, max_depth):
             break
     image = dr.zeros(mi.Color3f, n)
     dr.scatter_reduce(dr.ReduceOp.Add, image, radiance / spp, pixel)
-    out = np.asarray(image).reshape(-1, 3) if np.asarray(image).ndim == 2 else np.asarray(image)
-    out = out.reshape(height, width, 3) if out.shape[-1] == 3 else out.T.reshape(height, width, 3)
+    out = np.asarray(image)  # [3, n]: one row per channel
+    out = (out.T if out.shape[0] == 3 else out).reshape(height, width, 3)
     seconds = time.perf_counter() - t0
     return out, seconds, segments
 
