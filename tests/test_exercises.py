@@ -532,11 +532,6 @@ def image_height_for(image_width, aspect_ratio):
 }
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="plain.encode turns a 0-d array into shape (1,) (np.ascontiguousarray), so a JAX "
-    "scalar answer reads as one number of shape (1,); remove this mark when plain.py is fixed",
-)
 def test_an_answer_in_jax_scalars_gets_full_marks():
     ns: dict = {}
     exec(  # noqa: S102

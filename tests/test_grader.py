@@ -196,7 +196,8 @@ def test_plain_data_round_trips_what_answers_are_made_of():
     assert len(tuple(back[0])) == 2  # a NamedTuple still unpacks
     assert back[1] == {"k": [1, 2.5, True, None]}
     assert np.array_equal(jax.random.key_data(back[2]), jax.random.key_data(jax.random.key(3)))
-    assert back[3] == 4 and back[3].dtype == np.int32
+    assert back[3] == 4 and back[3].dtype == np.int32 and back[3].shape == ()
+    assert plain.to_plain(jax.numpy.float32(2.5)).shape == ()  # a JAX scalar stays a scalar
 
 
 @pytest.mark.parametrize(

@@ -130,7 +130,7 @@ def encode(value: Any, _depth: int = 0) -> Any:
             return {"other": f"{type(value).__name__} of dtype {array.dtype.name}"}
         if array.nbytes > MAX_BYTES:
             raise PlainError(f"an array of {array.nbytes} bytes")
-        array = np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<"))
+        array = np.asarray(array, dtype=array.dtype.newbyteorder("<"), order="C")  # 0-d stays 0-d
         return {
             "array": list(array.shape),
             "dtype": array.dtype.name,
