@@ -45,6 +45,8 @@ FORBIDDEN_MODULES = (
     "raytrace.grading.ex04_get_ray",
     "raytrace.grading.ex05_practice_camera",
     "raytrace.grading.ex06_defocus_blur",
+    "raytrace.grading.ex07_fit_the_camera",
+    "raytrace.fitting",
     "raytrace.grading.probe",
     "raytrace.grading.rayprobe",
     "raytrace.grading.pictures",

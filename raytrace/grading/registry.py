@@ -15,6 +15,7 @@ _MODULES = tuple(
         "ex04_get_ray",
         "ex05_practice_camera",
         "ex06_defocus_blur",
+        "ex07_fit_the_camera",
     )
 )
 EXERCISES: dict[str, tuple[Question, ...]] = {m.EXERCISE: m.QUESTIONS for m in _MODULES}
