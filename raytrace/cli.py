@@ -221,7 +221,7 @@ def _add_grade_parser(commands) -> _Parser:
     )  # fmt: skip
     grade.add_argument("--jobs", metavar="N", default="2", help="notebooks graded at once (2)")
     grade.add_argument(
-        "--exercise", metavar="NAME", help="the exercise (01..06); wins over the notebooks' own"
+        "--exercise", metavar="NAME", help="the exercise (01..07); wins over the notebooks' own"
     )
     grade.add_argument(
         "--roster", metavar="FILE.csv", help="CSV of 'pattern,student_id': who handed in what"
