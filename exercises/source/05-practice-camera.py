@@ -15,8 +15,26 @@
 # %%
 import math
 
-from raytrace.grading import check, score
+import raytrace as rt
+from raytrace.grading import check, grading, score
 from raytrace.grading.pictures import show_practice
+
+# %% [markdown]
+# ## Fly it first
+#
+# Drag the camera around the scene before you write a number down: the sliders move it around
+# `lookat` (orbit, elevation, distance) and zoom it (`vfov`), and the picture follows. The
+# sliders need ipywidgets: in Colab they are there; elsewhere `pip install 'raytrace[notebook]'`
+# and restart the kernel. (The grader skips this cell.)
+
+# %%
+if not grading():
+    try:
+        viewer = rt.interactive(rt.builtin_scene("lesson_camera"))
+    except ImportError as err:
+        print(err)
+    else:
+        display(viewer)  # noqa: F821 - Jupyter's display
 
 # %% [markdown]
 # ## 1. The glass ball in the middle
