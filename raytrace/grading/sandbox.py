@@ -98,6 +98,9 @@ def _readonly_paths() -> list[Path]:
 
 def _bwrap_args(notebook: Path, home: Path) -> list[str]:
     args = ["--unshare-all", "--die-with-parent", "--new-session", "--cap-drop", "ALL"]
+    # The private /tmp first: bwrap mounts in order, and a checkout or venv that lives under
+    # /tmp must be bound on top of it, not hidden under it.
+    args += ["--size", str(TMP_MB * 2**20), "--tmpfs", "/tmp"]
     for top in ("bin", "lib", "lib32", "lib64", "libx32", "sbin"):
         p = Path("/") / top
         if p.is_symlink():
@@ -108,7 +111,6 @@ def _bwrap_args(notebook: Path, home: Path) -> list[str]:
         args += ["--ro-bind", str(p), str(p)]
     args += ["--ro-bind", str(_package()), f"{PACKAGE_HOME}/raytrace"]
     args += ["--proc", "/proc", "--dev", "/dev"]
-    args += ["--size", str(TMP_MB * 2**20), "--tmpfs", "/tmp"]
     if notebook != Path("/"):
         args += ["--ro-bind", str(notebook), "/grader/submission.ipynb"]
     args += ["--chdir", "/tmp", "--clearenv"]
