@@ -9,13 +9,14 @@ wrong, not by calling the detectors: a detector that stopped matching would fail
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 from pathlib import Path
 
 import pytest
 
-from raytrace.grading import notebooks, registry, run_question
+from raytrace.grading import GRADING_ENV, notebooks, registry, run_question
 from raytrace.grading.core import Check, Question, short, time_limit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +38,17 @@ def namespace(exercise: str, edits=()) -> dict:
         assert old in code, f"the solution of {exercise} no longer contains {old!r}"
         code = code.replace(old, new)
     ns: dict = {}
-    exec(compile(code, f"<{exercise} solution>", "exec"), ns)  # noqa: S102 - the solution itself
+    # As the grader's kernel runs it: cells that only show things (exercise 5's live viewer)
+    # are skipped.
+    before = os.environ.get(GRADING_ENV)
+    os.environ[GRADING_ENV] = "1"
+    try:
+        exec(compile(code, f"<{exercise} solution>", "exec"), ns)  # noqa: S102 - the solution
+    finally:
+        if before is None:
+            os.environ.pop(GRADING_ENV)
+        else:
+            os.environ[GRADING_ENV] = before
     return ns
 
 

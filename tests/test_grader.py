@@ -156,6 +156,50 @@ def test_handing_the_step_to_the_library_scores_zero_and_says_why():
     assert float(u[0]) == 1.0
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_a_viewer_rendering_in_the_background_is_not_the_answer_but_a_thread_it_starts_is():
+    """Exercise 5's live viewer keeps calling the library on its own thread while a check cell
+    runs; that must not cost the student the question. A thread the answer itself starts, to
+    hand the step to the library, is still caught."""
+    import threading
+
+    import jax.numpy as jnp
+
+    def own_basis(lookfrom, lookat, vup):  # a student's own, correct answer
+        w = jnp.asarray(lookfrom, float) - jnp.asarray(lookat, float)
+        w = w / jnp.linalg.norm(w)
+        u = jnp.cross(jnp.asarray(vup, float), w)
+        u = u / jnp.linalg.norm(u)
+        return u, jnp.cross(w, u), w
+
+    basis = registry.question("camera_basis")
+    stop = threading.Event()
+
+    def viewer():  # stands in for rt.interactive's refining thread
+        while not stop.is_set():
+            rt.camera_basis((0, 0, 0), (0, 0, -1), (0, 1, 0))
+
+    background = threading.Thread(target=viewer, daemon=True)
+    background.start()
+    try:
+        own = run_question(basis, own_basis)
+        assert own.points == own.max_points, own.feedback()
+
+        def through_a_thread(lookfrom, lookat, vup):
+            out = []
+            worker = threading.Thread(
+                target=lambda: out.append(rt.camera_basis(lookfrom, lookat, vup))
+            )
+            worker.start()
+            worker.join()
+            return out[0]
+
+        result = run_question(basis, through_a_thread)
+        assert result.points == 0 and "library's own" in result.note
+    finally:
+        stop.set()
+        background.join()
+
 def test_sys_exit_or_keyboard_interrupt_in_a_function_costs_only_that_check():
     basis = registry.question("camera_basis")
 

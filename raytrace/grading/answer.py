@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import sys
+import threading
 import types
 import typing
 from collections.abc import Callable, Iterator
@@ -196,6 +197,10 @@ def run_encoded(fn: Any, name: str, request: dict) -> dict:
     Delegated.calls.clear()
     _ALLOWED.clear()
     _ALLOWED.update(allowed)
+    # Threads already running when the call starts (a notebook's live viewer refining its
+    # picture) are not the answer: see _tripped.
+    _BYSTANDERS.clear()
+    _BYSTANDERS.update(t.ident for t in threading.enumerate() if t.ident != threading.get_ident())
     try:
         with tripwires(), substituted(fn, helpers):
             value = execute(fn, request["op"], args, axes, limit)
@@ -309,17 +314,31 @@ def _tripwire(*args, **kwargs):
 
 
 _ORIGINALS: dict[tuple[str, str], types.FunctionType] = {}  # the real code of each tripwire
-_EXEMPT = [0]  # > 0 while the exercise's own correct helper runs: the library may be called
 _ALLOWED: set[str] = set()  # "module.function" names the current question may call
+_BYSTANDERS: set[int | None] = set()  # threads that were running before the current call
+
+
+class _Exempt(threading.local):
+    depth = 0  # > 0 while the exercise's own correct helper runs on this thread
+
+
+_EXEMPT = _Exempt()
 
 
 def _tripped(filename: str, name: str, args, kwargs):
-    if _EXEMPT[0] > 0 or f"{_module_of(filename)}.{name}" in _ALLOWED:
-        _EXEMPT[0] += 1  # an allowed function may use the rest of the library in turn
+    original = _ORIGINALS[(filename, name)]
+    if not _PERMANENT and threading.get_ident() in _BYSTANDERS:
+        # A thread that was already running when the student's function was called (the live
+        # viewer of exercise 5 rendering in the background while a check cell runs) is not the
+        # answer. Only in a student's own kernel: the grader's kernel runs no viewer, and there
+        # every thread is held to the rule, so a thread left serving the library is no way round it.
+        return original(*args, **kwargs)
+    if _EXEMPT.depth > 0 or f"{_module_of(filename)}.{name}" in _ALLOWED:
+        _EXEMPT.depth += 1  # an allowed function may use the rest of the library in turn
         try:
-            return _ORIGINALS[(filename, name)](*args, **kwargs)
+            return original(*args, **kwargs)
         finally:
-            _EXEMPT[0] -= 1
+            _EXEMPT.depth -= 1
     raise Delegated(name, filename)
 
 
@@ -342,11 +361,11 @@ def helper(name: str) -> Callable:
         raise KeyError(f"question {name!r} has no reference to stand in for it")
 
     def stand_in(*args, **kwargs):
-        _EXEMPT[0] += 1
+        _EXEMPT.depth += 1
         try:
             return _ORIGINALS.get(_key(reference), reference)(*args, **kwargs)
         finally:
-            _EXEMPT[0] -= 1
+            _EXEMPT.depth -= 1
 
     return stand_in
 
