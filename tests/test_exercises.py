@@ -643,6 +643,31 @@ def test_hidden_checks_are_scored_but_never_shown():
     assert result.to_dict()["hidden_checks"]["total"] == len(hidden)
 
 
+def test_a_failed_hidden_check_says_what_the_function_did_without_naming_the_check():
+    """Right near the origin, wrong far from it: only a hidden check sees it, and the feedback
+    still says what went wrong there."""
+    import jax.numpy as jnp
+
+    def wrong_far_away(lookfrom, lookat, vup):
+        lookfrom, lookat = jnp.asarray(lookfrom, float), jnp.asarray(lookat, float)
+        w = lookfrom - lookat
+        w = w / jnp.linalg.norm(w)
+        u = jnp.cross(jnp.asarray(vup, float), w)
+        u = u / jnp.linalg.norm(u)
+        v = jnp.cross(w, u) * jnp.where(jnp.abs(lookfrom).max() > 100, 2.0, 1.0)
+        return u, v, w
+
+    question = registry.question("camera_basis")
+    result = run_question(question, wrong_far_away)
+    public = [c for c in result.checks if not c.hidden]
+    assert all(c.passed for c in public) and result.points < result.max_points
+    text = result.feedback()
+    assert re.search(r"on an input of this run: v .* is 2 long", text), text
+    for check in question.checks:
+        if check.hidden:
+            assert check.name not in text
+
+
 # --- the notebooks and their one source --------------------------------------------------------------
 
 

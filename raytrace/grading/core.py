@@ -40,7 +40,9 @@ class Check:
     name: str
     points: int
     run: Callable[[Any], None]
-    hidden: bool = False  # hidden checks are scored, but their name and message are never shown
+    # Hidden checks are scored on inputs drawn fresh for every run and never named; when one
+    # fails, the student reads what their function did on that run's input (its message).
+    hidden: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,8 +108,11 @@ class QuestionResult:
         return sum(c.max_points for c in self.checks)
 
     def to_dict(self) -> dict:
-        """What the grader's JSON holds: public checks in full, hidden ones as a count only."""
+        """What the grader's JSON holds: public checks in full, hidden ones as a count and, for
+        those that failed, what the function did (``symptoms``; the inputs are new every run,
+        so saying what went wrong on one gives nothing away)."""
         hidden = [c for c in self.checks if c.hidden]
+        symptoms = list(dict.fromkeys(c.message for c in hidden if not c.passed and c.message))
         return {
             "question": self.question,
             "title": self.title,
@@ -131,6 +136,7 @@ class QuestionResult:
                 "total": len(hidden),
                 "points": sum(c.points for c in hidden),
                 "max_points": sum(c.max_points for c in hidden),
+                "symptoms": symptoms[:3],
             },
         }
 
@@ -163,6 +169,8 @@ def feedback(result: dict) -> str:
             f"{hidden['passed']} of {hidden['total']} passed "
             f"({hidden['points']}/{hidden['max_points']})"
         )
+        for symptom in hidden.get("symptoms", ()):
+            lines.append(f"         on an input of this run: {symptom}")
     lines += [f"  Hint: {hint}" for hint in result["hints"]]
     if result["points"] == result["max_points"]:
         lines.append("  All checks pass.")

@@ -119,7 +119,10 @@ def gradescope_results(sub: Submission) -> dict:
                 "name": f"{q['question']}: hidden checks",
                 "score": hidden["points"],
                 "max_score": hidden["max_points"],
-                "output": f"{hidden['passed']} of {hidden['total']} passed",
+                "output": "\n".join(
+                    [f"{hidden['passed']} of {hidden['total']} passed"]
+                    + [f"on an input of this run: {m}" for m in hidden.get("symptoms", ())]
+                ),
                 "visibility": "after_published",
             })  # fmt: skip
     result: dict = {"tests": tests, "output": feedback_text(sub)}
