@@ -6,11 +6,23 @@ they hit, in a cosine-weighted direction), on the book's final scene drawn on wi
 Prints M rays/s per candidate and checks that each finds the same ``(t, index)`` as brute force.
 
     RAYTRACE_CPU_DEVICES=1 .venv/bin/python benchmarks/nearest_hit.py [--grids 3 11 22 45]
+
+``--render`` times whole renders instead (the book's camera, 200 px wide, 2 spp, depth 50, as
+``raytrace bench --scaling --quick``) with one level of boxes and with two, every scene and
+variant in turn, round after round, keeping each one's best: the ratios come from one run.
+``--baseline PATH`` adds the ``accel.py`` at PATH (another version's, e.g. from a
+``git worktree``) as a third variant, built with its own defaults:
+
+    .venv/bin/python benchmarks/nearest_hit.py --render --grids 11 45 \
+        --baseline /tmp/accel-old/raytrace/accel.py
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import importlib.util
+import sys
 import time
 
 import jax
@@ -20,6 +32,7 @@ import numpy as np
 from raytrace import accel
 from raytrace.camera import get_ray
 from raytrace.ray import Ray
+from raytrace.render import render_prepared
 from raytrace.sampling import random_unit_vector
 from raytrace.scenes_gen import wide_cover_scene
 from raytrace.sphere import hit_spheres, nearest
@@ -63,8 +76,17 @@ def timed(fn, *args, repeats=3):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--grids", type=int, nargs="+", default=[3, 11, 22, 45])
-    parser.add_argument("--widths", type=int, nargs="+", default=[16, 32, 64])
+    parser.add_argument("--widths", type=int, nargs="+", default=[32])
+    parser.add_argument(
+        "--groups", type=int, nargs="+", default=[0, 8, 16],
+        help="clusters per second-level box to try; 0 is the one-level structure",
+    )  # fmt: skip
+    parser.add_argument("--render", action="store_true", help="time whole renders instead")
+    parser.add_argument("--baseline", help="another version's accel.py, as a third variant")
+    parser.add_argument("--rounds", type=int, default=3, help="renders per variant (--render)")
     args = parser.parse_args(argv)
+    if args.render:
+        return render_main(args)
     print(f"device: {jax.devices()[0].device_kind}, {LANES} rays per call, {CALLS} calls")
     print("| spheres | method | M rays/s | mean boxes visited | max | same as brute |")
     print("|---:|---|---:|---:|---:|---|")
@@ -85,22 +107,82 @@ def main(argv=None):
         (t_ref, i_ref), seconds = timed(brute, rays, left)
         print(f"| {n} | brute force | {LANES * CALLS / seconds / 1e6:.2f} | - | - | - |")
         c64 = prepare_float64(scene)
-        for width in args.widths:
-            clusters = accel.build(*c64, width=width)
+        for width, group in [(w, g) for w in args.widths for g in args.groups]:
+            if group and -(-n // width) <= group:
+                continue  # one group would hold every cluster: the same as one level
+            clusters = accel.build(*c64, width=width, group=group)
             fn = run(lambda r, lf, c=clusters, s=spheres: accel.nearest(c, s, r, lf))
             (t, i), seconds = timed(fn, rays, left)
             visits = jax.jit(jax.vmap(jax.vmap(lambda r, bt, c=clusters: boxes_entered(c, r, bt))))(
                 rays, t_ref
             )
             hit = np.asarray(t_ref) < np.inf
-            same = np.array_equal(np.asarray(t), np.asarray(t_ref)) and np.array_equal(
-                np.asarray(i)[hit], np.asarray(i_ref)[hit]
+            # The same sphere; t within the rounding of the same test compiled elsewhere.
+            same = np.array_equal(np.asarray(i)[hit], np.asarray(i_ref)[hit]) and np.allclose(
+                np.asarray(t), np.asarray(t_ref), rtol=4e-7, atol=2e-6
             )
             mx = int(np.max(np.asarray(visits), axis=1).mean())
+            levels = f"groups of {group} ({clusters.group_lo.shape[1]})" if group else "one level"
             print(
-                f"| {n} | clusters of {width} ({clusters.lo.shape[0]}) | "
+                f"| {n} | clusters of {width} ({clusters.lo.shape[1]}), {levels} | "
                 f"{LANES * CALLS / seconds / 1e6:.2f} | {float(np.mean(visits)):.1f} | {mx} | "
                 f"{same} |"
+            )
+
+
+def load_accel(path):
+    """The ``accel`` module in the file at ``path``, imported inside the ``raytrace`` package
+    (its relative imports find this checkout's other modules)."""
+    spec = importlib.util.spec_from_file_location("raytrace._baseline_accel", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def render_main(args):
+    """Whole renders, with one level of boxes, two and the baseline, interleaved."""
+    width, spp, depth = 200, 2, 50
+    baseline = load_accel(args.baseline) if args.baseline else None
+    runs = []  # (spheres, variant, camera, world)
+    for grid in args.grids:
+        scene = wide_cover_scene(grid).with_camera(image_width=width)
+        camera, world = prepare(scene)
+        spheres = plain(world.shapes[0])
+        c64 = prepare_float64(scene)
+        n = spheres.radius.shape[0]
+        variants = {"one level": accel.ClusteredSpheres(spheres, accel.build(*c64, group=0))}
+        if accel.clusters_per_group(n):
+            variants["two levels"] = accel.ClusteredSpheres(spheres, accel.build(*c64))
+        if baseline is not None:
+            variants["baseline"] = baseline.ClusteredSpheres(spheres, baseline.build(*c64))
+        for name, shape in variants.items():
+            w = dataclasses.replace(world, shapes=(shape, *world.shapes[1:]))
+            _, stats = render_prepared(camera, w, jax.random.key(0), 1, depth)  # compile
+            runs.append((n, name, camera, w, stats.compile_seconds))
+    best = {}
+    for r in range(args.rounds):
+        for n, name, camera, w, _ in runs:
+            _, stats = render_prepared(camera, w, jax.random.key(r + 1), spp, depth)
+            rps = stats.segments / stats.seconds
+            best[n, name] = max(best.get((n, name), 0.0), rps)
+    print(
+        f"{jax.device_count()} x {jax.devices()[0].platform}; {width} px, {spp} spp, depth {depth}"
+    )
+    print("| spheres | variant | compile s | M rays/s |\n|---:|---|---:|---:|")
+    for n, name, _, _, compile_seconds in runs:
+        print(f"| {n} | {name} | {compile_seconds:.1f} | {best[n, name] / 1e6:.3f} |")
+    sizes = sorted({n for n, _ in best})
+    if len(sizes) >= 2:
+        small, large = sizes[0], sizes[-1]
+        fastest = max((v for m, v in best if m == small), key=lambda v: best[small, v])
+        print(f"\nrays/s at {large} / at {small} spheres ({small}: {fastest}, the fastest):")
+        for m, name in best:
+            if m == large:
+                print(f"  {name}: {best[large, name] / best[small, fastest]:.2f}")
+        if baseline is not None:
+            print(
+                f"  baseline, both sizes: {best[large, 'baseline'] / best[small, 'baseline']:.2f}"
             )
 
 

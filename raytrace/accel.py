@@ -3,7 +3,8 @@
 Testing every sphere makes a ray's cost grow with the scene. The book's next volume answers with a
 bounding volume hierarchy. Under ``vmap`` on XLA a per-ray traversal loop runs as long as the
 wavefront's slowest ray, and every step costs a few kernel launches, so what pays is *few steps
-of wide vector work*: a two-level hierarchy, as wide as possible at the top.
+of wide vector work*: a shallow hierarchy, wide at every level (groups of boxes, boxes of
+spheres).
 
 * **Built on the host, in float64, in the camera frame** that ``world.prepare`` moves the scene
   into. The small spheres are split at the median of their centres along the widest axis, again
@@ -14,22 +15,46 @@ of wide vector work*: a two-level hierarchy, as wide as possible at the top.
   camera changes the boxes' values, never the kernel.
 * **Big spheres stay out.** A sphere far bigger than the rest (the ground of radius 1000) would
   make every box that held it useless, so such spheres are tested by every ray, as before.
-* **Traversal, per ray:** one vectorised slab test against every box (one fused loop, like the
-  sphere test) gives each cluster's entry distance; then, nearest box first, the ray tests that
-  box's spheres as one vector (``sphere.sphere_t``, the brute-force test itself) and stops when
-  the next box starts beyond the nearest hit. On the cover scene a ray enters about 2 boxes on
-  average and a wavefront's slowest ray about 4 (10 at 8,100 spheres).
+* **Traversal, per ray, one level** (up to ``MIN_GROUPS * GROUP`` clusters, the book's 487
+  spheres included): one vectorised slab test against every box (one fused loop, like the sphere
+  test) gives each cluster's entry distance; then, nearest box first, the ray tests that box's
+  spheres as one vector (``sphere.sphere_t``, the brute-force test itself) and stops when the
+  next box starts beyond the nearest hit. On the cover scene a ray enters about 2 boxes on
+  average and a wavefront's slowest ray about 4.
+* **Two levels, for more clusters.** One level tests all ``n / 32`` boxes per ray and scans
+  them all again for the next one, at every step: 253 boxes at 8,100 spheres, so the box work
+  grows with the scene as brute force did, only 32 times slower. So the spheres are first split
+  into *groups* of ``GROUP`` whole clusters, and each group into its clusters: a group is a
+  subtree of the median split, and its box (the union of its clusters' padded boxes) is tight.
+  A ray slab-tests the groups' boxes only; then a single ``while_loop`` whose state is the
+  group it is in and the entry distances of that group's ``GROUP`` clusters visits one cluster
+  per step, nearest first, and when no cluster left in this group starts before the nearest
+  hit, moves on in the same step to the next group in entry order, slab-testing its clusters.
+  It stops when neither the group nor any later group starts before the hit. At 8,100 spheres a
+  ray tests 16 group boxes, then 16 cluster boxes per group entered, instead of 253 and 253.
+  One loop, not a loop over groups around a loop over clusters: under ``vmap`` each loop runs
+  as long as its slowest lane, and nested loops would pay that at both levels.
+* **Memory laid out for the gathers.** Under ``vmap`` every per-ray read of "cluster ``c``" is
+  a gather. A cluster's spheres are packed as one row, ``[4, W]`` (x, y, z, radius), and a
+  group's cluster boxes as one ``[6, S]`` row, so each visit reads one contiguous block.
 
 **Chosen by measurement** (``benchmarks/nearest_hit.py``, one CPU device): keeping every box's
 entry in the loop's state cost a full pass over it per step; sorting the entries first
 (``top_k``, which XLA's CPU backend runs as a full sort) cost more than the whole test; finding
 the next box by a scan of the entries, as here, won. A binary BVH walked without a stack takes
-about two steps per node visited, dozens per ray, so it was not built.
+about two steps per node visited, dozens per ray, so it was not built. For the second level,
+slicing a group's cluster boxes out of ``[3, C]`` rows (three strided gathers) made the step
+about 1.5 times slower than the packed ``[G, 6, S]`` rows; the packed spheres gained 5-10% more
+and also speed up one level. Groups of 8 and of 16 measured within the noise of each other at
+8,100 spheres; 16 gives a 1,940-sphere scene 4 groups. At the book's 487 spheres (16 clusters,
+one group) the two-level step costs more than the one-level one (about 1.3x per nearest hit),
+so that scene keeps one level. (``MIN_GROUPS``: see its note.)
 
 **The same image as brute force, within float rounding.** A ray's nearest hit is the smallest
 ``t``, ties going to the lowest sphere index, as ``sphere.nearest`` chooses; every sphere whose
-``t`` could be that small sits in a box the ray enters no later than ``t`` (the padding sees to
-it). So the sphere found is the same. Its ``t`` is the same float32 formula compiled in another
+``t`` could be that small sits in a cluster's box, inside its group's box, that the ray enters no
+later than ``t`` (the padding sees to it, at both levels), and the traversal visits every such
+box before it stops. So the sphere found is the same. Its ``t`` is the same float32 formula compiled in another
 loop, and XLA may round it differently in the last bit; a path that then takes another branch
 (a Fresnel choice on the edge) changes one sample. ``tests/test_accel.py`` bounds both.
 """
@@ -53,6 +78,12 @@ MIN_SPHERES = 64
 WIDTH = 32
 """Spheres per cluster: one cluster is tested as one vector."""
 
+GROUP = 16
+"""Clusters per group, the second level's box, where a scene has enough clusters for one."""
+
+MIN_GROUPS = 1
+"""Scenes with more than ``MIN_GROUPS * GROUP`` clusters get the second level (measured)."""
+
 BIG = 8.0
 """A sphere with more than ``BIG`` times the median radius is tested by every ray."""
 
@@ -60,21 +91,28 @@ BIG = 8.0
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Clusters:
-    """The structure, as arrays: ``lo, hi: [3, C]``, the clusters' boxes (a row per axis); ``center: [C W, 3]``,
-    ``radius: [C W]``, the spheres in cluster order; ``index: [C W]`` int32, each one's index in
-    the world's spheres (-1 for padding); ``big: [m]`` int32, the spheres every ray tests;
-    ``axes: [3, 3]``, the rotation from the camera frame to the boxes' frame (the boxes are
-    aligned with the world's axes, along which scenes tend to be laid out). ``width`` (static)
-    is ``W``."""
+    """The structure, as arrays: ``lo, hi: [3, C]``, the clusters' boxes (a row per axis; NaN
+    for an empty cluster, which no ray enters); ``packed: [C, 4, W]``, the spheres in cluster
+    order, a cluster to a row (x, y, z, radius, in the camera frame); ``index: [C W]`` int32,
+    each one's index in the world's spheres (-1 for padding); ``big: [m]`` int32, the spheres
+    every ray tests; ``axes: [3, 3]``, the rotation from the camera frame to the boxes' frame
+    (the boxes are aligned with the world's axes, along which scenes tend to be laid out).
+    Two levels: ``group_lo, group_hi: [3, G]``, the groups' boxes, and ``group_boxes: [G, 6,
+    S]``, each group's cluster boxes (``lo`` rows, then ``hi``), with ``C = G S``; one level:
+    these are empty. ``width`` (static) is ``W``; ``group`` (static) is ``S``, 0 for one
+    level."""
 
     lo: jax.Array
     hi: jax.Array
-    center: jax.Array
-    radius: jax.Array
+    packed: jax.Array
     index: jax.Array
     big: jax.Array
     axes: jax.Array
+    group_lo: jax.Array
+    group_hi: jax.Array
+    group_boxes: jax.Array
     width: int = dataclasses.field(metadata={"static": True})
+    group: int = dataclasses.field(default=0, metadata={"static": True})
 
 
 def _split(centers: np.ndarray, order: np.ndarray, width: int) -> list[np.ndarray]:
@@ -99,19 +137,43 @@ def use_clusters(n_spheres: int) -> bool:
     return n_spheres >= MIN_SPHERES
 
 
+def clusters_per_group(n_spheres: int, width: int = WIDTH) -> int:
+    """``GROUP`` where a scene of ``n_spheres`` makes more than ``MIN_GROUPS`` groups of
+    clusters, else 0: one level (static, from the count alone)."""
+    n_clusters = -(-n_spheres // width)
+    return GROUP if n_clusters > MIN_GROUPS * GROUP else 0
+
+
 def build(
-    centers: np.ndarray, radii: np.ndarray, axes=None, *, width: int = WIDTH, dtype=jnp.float32
-) -> Clusters:
+    centers: np.ndarray, radii: np.ndarray, axes=None, *, width: int = WIDTH, group=None,
+    dtype=jnp.float32,
+) -> Clusters:  # fmt: skip
     """Clusters for spheres ``centers: [n, 3]``, ``radii: [n]`` (float64, the camera frame),
     as ``dtype`` arrays; ``axes: [3, 3]`` (default: the camera's) turns a camera-frame vector
-    into the frame the boxes are aligned with."""
+    into the frame the boxes are aligned with. ``group``: clusters per second-level box, 0 for
+    one level (default: ``clusters_per_group``)."""
     axes = np.eye(3) if axes is None else np.asarray(axes, np.float64)
     camera_centers = np.asarray(centers, np.float64).reshape(-1, 3)
     centers = camera_centers @ axes.T
     radii = np.asarray(radii, np.float64)
     big = big_spheres(radii)
     small = np.setdiff1d(np.arange(len(radii)), big).astype(np.int64)
-    groups = _split(centers, small, width) if len(small) else []
+    group = clusters_per_group(len(small), width) if group is None else int(group)
+    if group < 0:
+        raise ValueError(f"group must be a whole number >= 0, got {group!r}")
+    if not len(small):
+        groups = []
+    elif group:
+        # First split into groups of ``group`` whole clusters, then each group into clusters:
+        # a group is a subtree of the split, so its box is tight. The last group is padded
+        # with empty clusters, so that every group has ``group`` of them.
+        empty = np.zeros(0, np.int64)
+        groups = []
+        for members in _split(centers, small, width * group):
+            parts = _split(centers, members, width)
+            groups += parts + [empty] * (group - len(parts))
+    else:
+        groups = _split(centers, small, width)
     n_clusters = len(groups)
     index = np.full((n_clusters, width), -1, np.int32)
     for c, g in enumerate(groups):
@@ -119,28 +181,45 @@ def build(
     safe = np.maximum(index, 0)
     c, r = centers[safe], radii[safe]
     valid = (index >= 0)[..., None]
+    real = valid[:, 0, 0]  # the clusters that hold a sphere
     lo = np.where(valid, c - r[..., None], np.inf).min(axis=1)
     hi = np.where(valid, c + r[..., None], -np.inf).max(axis=1)
     # Padding: more than the float32 sphere test's rounding (about eps x the distance from the
     # camera, and the radius), so no hit that test reports lies outside its box.
     eps = float(np.finfo(np.dtype(dtype)).eps)
-    reach = np.maximum(np.abs(lo), np.abs(hi)).max(axis=1, keepdims=True)
-    pad = 64 * eps * (reach + (hi - lo).max(axis=1, keepdims=True)) + 1e-6
-    lo, hi = lo - pad, hi + pad
+    with np.errstate(invalid="ignore"):  # the empty clusters' inf - inf: replaced just below
+        reach = np.maximum(np.abs(lo), np.abs(hi)).max(axis=1, keepdims=True)
+        pad = 64 * eps * (reach + (hi - lo).max(axis=1, keepdims=True)) + 1e-6
+        lo, hi = lo - pad, hi + pad
+    # An empty cluster's box is NaN: every comparison with it is false, so no ray enters it.
+    lo[~real], hi[~real] = np.nan, np.nan
+    if group:
+        # A group's box is the union of its clusters' padded boxes: it holds every hit they do.
+        group_lo = np.nanmin(lo.reshape(-1, group, 3), axis=1)
+        group_hi = np.nanmax(hi.reshape(-1, group, 3), axis=1)
+        # Each group's cluster boxes side by side, [G, 6, S]: one contiguous read per group.
+        group_boxes = np.concatenate([lo, hi], axis=1).reshape(-1, group, 6).transpose(0, 2, 1)
+    else:
+        group_lo = group_hi = np.zeros((0, 3))
+        group_boxes = np.zeros((0, 6, 0))
     # The spheres themselves stay the very numbers brute force tests (camera frame, one cast).
-    center = np.where(valid, camera_centers[safe], 0.0).reshape(-1, 3)
-    radius = np.where(index >= 0, r, 0.0).reshape(-1)
+    # Packed a cluster to a row, [C, 4, W] (x, y, z, radius): one contiguous read per visit.
+    center = np.where(valid, camera_centers[safe], 0.0)
+    radius = np.where(index >= 0, r, 0.0)
+    packed = np.concatenate([center.transpose(0, 2, 1), radius[:, None, :]], axis=1)
     cast = lambda x: jnp.asarray(x, dtype)
     return Clusters(
-        cast(lo.T), cast(hi.T), cast(center), cast(radius), jnp.asarray(index.reshape(-1)),
-        jnp.asarray(big), cast(axes), width,
+        cast(lo.T), cast(hi.T), cast(packed), jnp.asarray(index.reshape(-1)),
+        jnp.asarray(big), cast(axes), cast(group_lo.T), cast(group_hi.T), cast(group_boxes), width,
+        group,
     )  # fmt: skip
 
 
 def box_entry(lo: jax.Array, hi: jax.Array, ray: Ray, t_max=jnp.inf) -> jax.Array:
     """``[C]``: where the ray enters each box ``lo, hi: [3, C]`` (the slab test), ``inf`` if it
-    misses it or the box lies wholly behind ``T_MIN`` or beyond ``t_max``. Written on coordinate
-    rows, as ``sphere.sphere_t`` is, so that XLA fuses it into one loop over the boxes."""
+    misses it or the box lies wholly behind ``T_MIN`` or beyond ``t_max`` (or is NaN: empty).
+    Written on coordinate rows, as ``sphere.sphere_t`` is, so that XLA fuses it into one loop
+    over the boxes."""
     d = ray.direction
     tiny = jnp.asarray(1e-30, d.dtype)
     inv = 1.0 / jnp.where(jnp.abs(d) < tiny, jnp.where(d < 0, -tiny, tiny), d)
@@ -165,6 +244,9 @@ def _better(t, i, best_t, best_i):
     return (t < best_t) | ((t == best_t) & (i < best_i))
 
 
+_NONE = 2**30  # the index of no sphere: above every real one, so any real one beats it
+
+
 def nearest(
     clusters: Clusters, spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, inside=None,
     t_max=jnp.inf,
@@ -174,7 +256,7 @@ def nearest(
     w = clusters.width
     dtype = ray.direction.dtype
     n_big = clusters.big.shape[0]
-    none = jnp.int32(2**30)
+    none = jnp.int32(_NONE)
     if n_big:
         big = Spheres(spheres.center[clusters.big], spheres.radius[clusters.big])
         big_left = jnp.min(jnp.where(clusters.big == left, jnp.arange(n_big), n_big))
@@ -183,17 +265,13 @@ def nearest(
     else:
         best_t, best_i = jnp.asarray(jnp.inf, dtype), none
     box_ray = Ray(_turn(clusters.axes, ray.origin), _turn(clusters.axes, ray.direction))
-    entry = box_entry(clusters.lo, clusters.hi, box_ray, jnp.minimum(best_t, t_max))
-    n_clusters = entry.shape[0]
     lanes = jnp.arange(w, dtype=jnp.int32)
 
     def visit(c, best_t, best_i):
-        start = c * w
-        index = jax.lax.dynamic_slice_in_dim(clusters.index, start, w)
-        group = Spheres(
-            jax.lax.dynamic_slice_in_dim(clusters.center, start, w),
-            jax.lax.dynamic_slice_in_dim(clusters.radius, start, w),
-        )
+        """Test cluster ``c``'s spheres as one vector; keep the better of its hit and the best."""
+        index = clusters.index.reshape(-1, w)[c]
+        packed = clusters.packed[c]
+        group = Spheres(packed[:3].T, packed[3])
         local_left = jnp.min(jnp.where(index == left, lanes, w))
         t = sphere_t(group, ray, local_left, t_min, inside=inside, t_max=t_max)
         t = jnp.where(index >= 0, t, jnp.inf)
@@ -202,7 +280,16 @@ def nearest(
         better = _better(t_c, i_c, best_t, best_i)
         return jnp.where(better, t_c, best_t), jnp.where(better, i_c, best_i)
 
-    # Box after box in (entry, cluster) order, until the next box starts beyond the nearest hit.
+    traverse = _two_levels if clusters.group else _one_level
+    best_t, best_i = traverse(clusters, box_ray, visit, best_t, best_i, t_max)
+    return best_t, jnp.where(best_t < jnp.inf, best_i, 0).astype(jnp.int32)
+
+
+def _one_level(clusters, box_ray, visit, best_t, best_i, t_max):
+    """Every box's entry at once, then box after box in (entry, cluster) order, until the next
+    box starts beyond the nearest hit."""
+    entry = box_entry(clusters.lo, clusters.hi, box_ray, jnp.minimum(best_t, t_max))
+    n_clusters = entry.shape[0]
     ids = jnp.arange(n_clusters, dtype=jnp.int32)
 
     def successor(e, c):
@@ -220,9 +307,59 @@ def nearest(
         best_t, best_i = visit(c, best_t, best_i)
         return (*successor(e, c), best_t, best_i)
 
-    start = successor(jnp.asarray(-jnp.inf, dtype), jnp.int32(-1))
+    start = successor(jnp.asarray(-jnp.inf, entry.dtype), jnp.int32(-1))
     _, _, best_t, best_i = jax.lax.while_loop(more, visit_next, (*start, best_t, best_i))
-    return best_t, jnp.where(best_t < jnp.inf, best_i, 0).astype(jnp.int32)
+    return best_t, best_i
+
+
+def _successor(entry, ids, e, c):
+    """The box after box ``c`` (entered at ``e``) in (entry, index) order: ``(entry, index)``,
+    ``(inf, n)`` after the last. A scan of ``entry`` that reads it and writes nothing."""
+    later = (entry > e) | ((entry == e) & (ids > c))
+    e_next = jnp.min(jnp.where(later, entry, jnp.inf))
+    c_next = jnp.min(jnp.where(later & (entry == e_next), ids, ids.shape[0]))
+    return e_next, c_next
+
+
+def _two_levels(clusters, box_ray, visit, best_t, best_i, t_max):
+    """The groups' entries at once; then one cluster per step, nearest first within the group
+    the ray is in, moving on (in the same step) to the next group in entry order when no
+    cluster left in this one starts before the nearest hit. Stops when neither does."""
+    s = clusters.group
+    groups = box_entry(clusters.group_lo, clusters.group_hi, box_ray, jnp.minimum(best_t, t_max))
+    n_groups = groups.shape[0]
+    group_ids = jnp.arange(n_groups, dtype=jnp.int32)
+    slots = jnp.arange(s, dtype=jnp.int32)
+
+    def ahead(e, best_t):
+        return (e < jnp.inf) & (e <= best_t)
+
+    def more(state):
+        e_next, _, _, entry, best_t, _ = state
+        return ahead(jnp.min(entry), best_t) | ahead(e_next, best_t)
+
+    def step(state):
+        e_next, g_next, g, entry, best_t, best_i = state
+        # Move on to the next group, unless a cluster of this one may still hold the hit.
+        stay = ahead(jnp.min(entry), best_t)
+        boxes = clusters.group_boxes[jnp.minimum(g_next, n_groups - 1)]
+        entered = box_entry(boxes[:3], boxes[3:], box_ray, jnp.minimum(best_t, t_max))
+        entry = jnp.where(stay, entry, entered)
+        g = jnp.where(stay, g, g_next)
+        after = _successor(groups, group_ids, e_next, g_next)
+        e_next, g_next = jnp.where(stay, e_next, after[0]), jnp.where(stay, g_next, after[1])
+        # Visit its nearest cluster (one that turns out to start beyond the hit changes nothing).
+        e = jnp.min(entry)
+        k = jnp.min(jnp.where(entry == e, slots, s - 1))
+        entry = jnp.where(slots == k, jnp.inf, entry)
+        best_t, best_i = visit(g * s + k, best_t, best_i)
+        return e_next, g_next, g, entry, best_t, best_i
+
+    empty = jnp.full((s,), jnp.inf, groups.dtype)
+    first = _successor(groups, group_ids, jnp.asarray(-jnp.inf, groups.dtype), jnp.int32(-1))
+    state = (*first, jnp.int32(0), empty, best_t, best_i)
+    _, _, _, _, best_t, best_i = jax.lax.while_loop(more, step, state)
+    return best_t, best_i
 
 
 @jax.tree_util.register_dataclass
@@ -268,6 +405,8 @@ def accelerate(shape, rotation: np.ndarray, cast, *, naive: bool = False):
 
 __all__ = [
     "BIG",
+    "GROUP",
+    "MIN_GROUPS",
     "MIN_SPHERES",
     "WIDTH",
     "ClusteredSpheres",
@@ -276,6 +415,7 @@ __all__ = [
     "big_spheres",
     "box_entry",
     "build",
+    "clusters_per_group",
     "nearest",
     "use_clusters",
     "without_clusters",

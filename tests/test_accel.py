@@ -1,6 +1,8 @@
 """The clusters (``accel``): the same nearest hit and the same image as brute force, built only
 where they pay, and never a recompilation when the camera moves."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -26,12 +28,37 @@ def cover():
     return (scene, *prepare(scene))
 
 
+@jax.jit
 def _nearest(world, rays, leaving):
     def one(ray, lv):
         rec = world.nearest(world.shapes, ray, Interval(), lv, None, world.naive)
         return rec.t, rec.index, rec.normal
 
-    return jax.jit(jax.vmap(one))(rays, leaving)
+    return jax.vmap(one)(rays, leaving)
+
+
+def _with_groups(world, group):
+    """``world`` with its clusters rebuilt in two levels, ``group`` clusters to a group (from
+    the very float32 spheres the kernel tests, so the boxes are built on those numbers)."""
+    shape = world.shapes[0]
+    spheres = shape.spheres
+    clusters = accel.build(
+        np.asarray(spheres.center, np.float64), np.asarray(spheres.radius, np.float64),
+        np.asarray(shape.clusters.axes, np.float64), group=group,
+    )  # fmt: skip
+    return dataclasses.replace(world, shapes=(accel.ClusteredSpheres(spheres, clusters),))
+
+
+def _boxes_hold_their_spheres(clusters, spheres):
+    """Each real sphere lies inside its cluster's box, in the boxes' frame: ``[C W]`` bools."""
+    index = np.asarray(clusters.index)
+    axes = np.asarray(clusters.axes, np.float64)
+    center = np.asarray(spheres.center, np.float64)[np.maximum(index, 0)] @ axes.T
+    radius = np.asarray(spheres.radius, np.float64)[np.maximum(index, 0)]
+    cluster = np.arange(index.size) // clusters.width
+    lo, hi = np.asarray(clusters.lo).T[cluster], np.asarray(clusters.hi).T[cluster]
+    inside = np.all(center - radius[:, None] >= lo, axis=1)
+    return inside & np.all(center + radius[:, None] <= hi, axis=1)
 
 
 def _camera_and_bounce_rays(camera, world, key, n):
@@ -67,21 +94,55 @@ def test_every_small_sphere_is_in_one_box_that_holds_it(cover):
     big = set(np.asarray(clusters.big).tolist())
     assert big == {0}  # the ground, radius 1000, is tested by every ray
     assert sorted(index[index >= 0].tolist()) == sorted(set(range(n)) - big)
-    # In the boxes' frame, each sphere lies inside its cluster's box.
-    axes = np.asarray(clusters.axes, np.float64)
-    center = np.asarray(spheres.center, np.float64)[np.maximum(index, 0)] @ axes.T
-    radius = np.asarray(spheres.radius, np.float64)[np.maximum(index, 0)]
-    cluster = np.arange(index.size) // clusters.width
-    lo, hi = np.asarray(clusters.lo).T[cluster], np.asarray(clusters.hi).T[cluster]
-    real = index >= 0
-    assert np.all((center - radius[:, None] >= lo)[real]) and np.all(
-        (center + radius[:, None] <= hi)[real]
-    )
+    assert np.all(_boxes_hold_their_spheres(clusters, spheres)[index >= 0])
 
 
-def test_the_same_nearest_hit_as_brute_force(cover, key):
+def test_two_levels_every_cluster_box_is_in_its_group_box_and_empty_ones_are_never_entered(
+    cover, key,
+):  # fmt: skip
+    _, _, world = cover
+    spheres = world.shapes[0].spheres
+    clusters = _with_groups(world, 3).shapes[0].clusters  # 16 clusters: 6 groups, the last padded
+    assert clusters.group == 3 and clusters.group_lo.shape == (3, 6)
+    index = np.asarray(clusters.index).reshape(-1, clusters.width)
+    n = spheres.radius.shape[0]
+    assert sorted(index[index >= 0].tolist()) == list(range(1, n))  # all but the ground
+    assert np.all(_boxes_hold_their_spheres(clusters, spheres)[index.ravel() >= 0])
+    real = (index >= 0).any(axis=1)
+    assert real.sum() == 16 and not real[-2:].any()  # the last group: one cluster, two empty
+    # A group's box holds each of its clusters' (padded) boxes, so it holds every hit they do.
+    lo, hi = np.asarray(clusters.lo).T, np.asarray(clusters.hi).T
+    group = np.arange(lo.shape[0]) // clusters.group
+    g_lo, g_hi = np.asarray(clusters.group_lo).T[group], np.asarray(clusters.group_hi).T[group]
+    assert np.all((g_lo <= lo)[real]) and np.all((hi <= g_hi)[real])
+    # No ray, from anywhere, in any direction, enters an empty cluster's box.
+    k_o, k_d = jax.random.split(key)
+    rays = Ray(20 * jax.random.normal(k_o, (512, 3)), jax.random.normal(k_d, (512, 3)))
+    entry = jax.vmap(lambda r: accel.box_entry(clusters.lo, clusters.hi, r))(rays)
+    assert np.all(np.asarray(entry)[:, ~real] == np.inf)
+    assert np.any(np.asarray(entry)[:, real] < np.inf)  # the real ones are entered
+
+
+def test_the_group_size_follows_the_sphere_count_alone():
+    # One group would hold every cluster of the book's 487 spheres: one level, as before.
+    assert accel.clusters_per_group(486) == 0
+    assert accel.clusters_per_group(8100) == accel.GROUP
+    _, world = prepare(wide_cover_scene(45))  # 8,100 spheres: two levels, groups of GROUP
+    clusters = world.shapes[0].clusters
+    assert clusters.group == accel.GROUP
+    assert clusters.lo.shape[1] == clusters.group * clusters.group_lo.shape[1]
+    with pytest.raises(ValueError, match="group must be a whole number >= 0, got -1"):
+        accel.build(np.zeros((80, 3)), np.ones(80), group=-1)
+
+
+@pytest.mark.parametrize(
+    "group", [None, 3, 16]
+)  # one level; two (the last group padded); one group
+def test_the_same_nearest_hit_as_brute_force(cover, key, group):
     _, camera, world = cover
     rays, leaving = _camera_and_bounce_rays(camera, world, key, 2048)
+    if group is not None:
+        world = _with_groups(world, group)
     t_b, i_b, n_b = map(np.asarray, _nearest(accel.without_clusters(world), rays, leaving))
     t_a, i_a, n_a = map(np.asarray, _nearest(world, rays, leaving))
     assert 0.5 < np.mean(i_b >= 0) < 1.0  # both hits and misses are checked
@@ -110,6 +171,20 @@ def test_the_camera_moves_without_recompiling(cover, key):
         image, _ = render_prepared(*prepare(moved), key, 1, 4)
     assert later.count == 0
     assert np.isfinite(np.asarray(image)).all()
+
+
+def test_two_levels_move_with_the_camera_without_recompiling(cover, key):
+    scene, camera, world = cover
+    rays, leaving = _camera_and_bounce_rays(camera, world, key, 2048)  # the kernels above
+    _nearest(_with_groups(world, 3), rays, leaving)
+    moved = scene.with_camera(lookfrom=(11.0, 3.0, -4.0), vfov=30.0, focus_dist=8.0)
+    moved_world = _with_groups(prepare(moved)[1], 3)
+    with _CompileCounter() as later:
+        _, index, _ = _nearest(moved_world, rays, leaving)
+    assert later.count == 0
+    # The moved boxes still find what brute force finds from there.
+    _, i_b, _ = _nearest(accel.without_clusters(moved_world), rays, leaving)
+    np.testing.assert_array_equal(np.asarray(index), np.asarray(i_b))
 
 
 def test_the_sphere_count_axis_follows_the_book_rules():
