@@ -9,7 +9,8 @@ Prints M rays/s per candidate and checks that each finds the same ``(t, index)``
 
 ``--render`` times whole renders instead (the book's camera, 200 px wide, 2 spp, depth 50, as
 ``raytrace bench --scaling --quick``) with one level of boxes and with two, every scene and
-variant in turn, round after round, keeping each one's best: the ratios come from one run.
+variant in turn, round after round: each ratio is taken within a round and the median over
+rounds is printed, so the ratios come from one run, from renders seconds apart.
 ``--baseline PATH`` adds the ``accel.py`` at PATH (another version's, e.g. from a
 ``git worktree``) as a third variant, built with its own defaults:
 
@@ -29,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import raytrace
 from raytrace import accel
 from raytrace.camera import get_ray
 from raytrace.ray import Ray
@@ -83,9 +85,10 @@ def main(argv=None):
     )  # fmt: skip
     parser.add_argument("--render", action="store_true", help="time whole renders instead")
     parser.add_argument("--baseline", help="another version's accel.py, as a third variant")
-    parser.add_argument("--rounds", type=int, default=3, help="renders per variant (--render)")
+    parser.add_argument("--rounds", type=int, default=9, help="renders per variant (--render)")
     args = parser.parse_args(argv)
     if args.render:
+        raytrace.use_all_cpu_cores()  # as ``raytrace bench`` renders (RAYTRACE_CPU_DEVICES)
         return render_main(args)
     print(f"device: {jax.devices()[0].device_kind}, {LANES} rays per call, {CALLS} calls")
     print("| spheres | method | M rays/s | mean boxes visited | max | same as brute |")
@@ -160,30 +163,39 @@ def render_main(args):
             w = dataclasses.replace(world, shapes=(shape, *world.shapes[1:]))
             _, stats = render_prepared(camera, w, jax.random.key(0), 1, depth)  # compile
             runs.append((n, name, camera, w, stats.compile_seconds))
-    best = {}
+    # Each round renders every (scene, variant) once; a ratio is taken within a round, from
+    # renders seconds apart, and the median over rounds is reported (the machine is shared).
+    rounds = []
     for r in range(args.rounds):
+        rps = {}
         for n, name, camera, w, _ in runs:
             _, stats = render_prepared(camera, w, jax.random.key(r + 1), spp, depth)
-            rps = stats.segments / stats.seconds
-            best[n, name] = max(best.get((n, name), 0.0), rps)
+            rps[n, name] = stats.segments / stats.seconds
+        rounds.append(rps)
+    median = lambda xs: float(np.median(xs))
     print(
         f"{jax.device_count()} x {jax.devices()[0].platform}; {width} px, {spp} spp, depth {depth}"
+        f"; median of {args.rounds} rounds"
     )
     print("| spheres | variant | compile s | M rays/s |\n|---:|---|---:|---:|")
     for n, name, _, _, compile_seconds in runs:
-        print(f"| {n} | {name} | {compile_seconds:.1f} | {best[n, name] / 1e6:.3f} |")
-    sizes = sorted({n for n, _ in best})
-    if len(sizes) >= 2:
-        small, large = sizes[0], sizes[-1]
-        fastest = max((v for m, v in best if m == small), key=lambda v: best[small, v])
-        print(f"\nrays/s at {large} / at {small} spheres ({small}: {fastest}, the fastest):")
-        for m, name in best:
-            if m == large:
-                print(f"  {name}: {best[large, name] / best[small, fastest]:.2f}")
-        if baseline is not None:
-            print(
-                f"  baseline, both sizes: {best[large, 'baseline'] / best[small, 'baseline']:.2f}"
-            )
+        m = median([rps[n, name] for rps in rounds]) / 1e6
+        print(f"| {n} | {name} | {compile_seconds:.1f} | {m:.3f} |")
+    sizes = sorted({n for n, *_ in runs})
+    if len(sizes) < 2:
+        return
+    small, large = sizes[0], sizes[-1]
+    chosen = lambda n: "two levels" if accel.clusters_per_group(n) else "one level"
+    pairs = {
+        f"as built now ({chosen(large)} / {chosen(small)})": (chosen(large), chosen(small)),
+        "one level at both": ("one level", "one level"),
+    }
+    if baseline is not None:
+        pairs["baseline at both"] = ("baseline", "baseline")
+    print(f"\nrays/s at {large} / at {small} spheres, per round (median, [min, max]):")
+    for label, (v_large, v_small) in pairs.items():
+        ratios = [rps[large, v_large] / rps[small, v_small] for rps in rounds]
+        print(f"  {label}: {median(ratios):.2f} [{min(ratios):.2f}, {max(ratios):.2f}]")
 
 
 def prepare_float64(scene):

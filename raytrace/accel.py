@@ -46,9 +46,10 @@ about two steps per node visited, dozens per ray, so it was not built. For the s
 slicing a group's cluster boxes out of ``[3, C]`` rows (three strided gathers) made the step
 about 1.5 times slower than the packed ``[G, 6, S]`` rows; the packed spheres gained 5-10% more
 and also speed up one level. Groups of 8 and of 16 measured within the noise of each other at
-8,100 spheres; 16 gives a 1,940-sphere scene 4 groups. At the book's 487 spheres (16 clusters,
-one group) the two-level step costs more than the one-level one (about 1.3x per nearest hit),
-so that scene keeps one level. (``MIN_GROUPS``: see its note.)
+8,100 spheres, and so did clusters of 16 spheres; 16 clusters of 32 were as fast as any. A
+two-level step costs more than a one-level one (at the book's 487 spheres, 16 clusters in one
+group, about 1.3x per nearest hit), so scenes of up to ``MIN_GROUPS * GROUP`` clusters keep one
+level: the book's 487 spheres and the 1,940-sphere scene included (see ``MIN_GROUPS``).
 
 **The same image as brute force, within float rounding.** A ray's nearest hit is the smallest
 ``t``, ties going to the lowest sphere index, as ``sphere.nearest`` chooses; every sphere whose
@@ -81,8 +82,12 @@ WIDTH = 32
 GROUP = 16
 """Clusters per group, the second level's box, where a scene has enough clusters for one."""
 
-MIN_GROUPS = 1
-"""Scenes with more than ``MIN_GROUPS * GROUP`` clusters get the second level (measured)."""
+MIN_GROUPS = 6
+"""Scenes with more than ``MIN_GROUPS * GROUP`` clusters (about 3,000 spheres) get the second
+level. Measured per nearest hit (``benchmarks/nearest_hit.py``, one device): at 1,940 spheres
+(61 clusters) one level was about 1.2x faster than two, at 8,100 (253) two were about 2x faster
+than one; one level's cost grows about linearly in the clusters, two levels' barely, and the
+lines cross near 95 clusters."""
 
 BIG = 8.0
 """A sphere with more than ``BIG`` times the median radius is tested by every ray."""
@@ -338,13 +343,16 @@ def _two_levels(clusters, box_ray, visit, best_t, best_i, t_max):
         e_next, _, _, entry, best_t, _ = state
         return ahead(jnp.min(entry), best_t) | ahead(e_next, best_t)
 
+    def enter(g, best_t):
+        """Where the ray enters each cluster of group ``g``: ``[S]``."""
+        boxes = clusters.group_boxes[jnp.minimum(g, n_groups - 1)]
+        return box_entry(boxes[:3], boxes[3:], box_ray, jnp.minimum(best_t, t_max))
+
     def step(state):
         e_next, g_next, g, entry, best_t, best_i = state
         # Move on to the next group, unless a cluster of this one may still hold the hit.
         stay = ahead(jnp.min(entry), best_t)
-        boxes = clusters.group_boxes[jnp.minimum(g_next, n_groups - 1)]
-        entered = box_entry(boxes[:3], boxes[3:], box_ray, jnp.minimum(best_t, t_max))
-        entry = jnp.where(stay, entry, entered)
+        entry = jnp.where(stay, entry, enter(g_next, best_t))
         g = jnp.where(stay, g, g_next)
         after = _successor(groups, group_ids, e_next, g_next)
         e_next, g_next = jnp.where(stay, e_next, after[0]), jnp.where(stay, g_next, after[1])
@@ -355,9 +363,10 @@ def _two_levels(clusters, box_ray, visit, best_t, best_i, t_max):
         best_t, best_i = visit(g * s + k, best_t, best_i)
         return e_next, g_next, g, entry, best_t, best_i
 
-    empty = jnp.full((s,), jnp.inf, groups.dtype)
-    first = _successor(groups, group_ids, jnp.asarray(-jnp.inf, groups.dtype), jnp.int32(-1))
-    state = (*first, jnp.int32(0), empty, best_t, best_i)
+    # Start in the nearest group (every value in the loop's state derives from the ray, as
+    # ``shard_map`` wants of a loop's carry).
+    e_first, g = _successor(groups, group_ids, jnp.asarray(-jnp.inf, groups.dtype), jnp.int32(-1))
+    state = (*_successor(groups, group_ids, e_first, g), g, enter(g, best_t), best_t, best_i)
     _, _, _, _, best_t, best_i = jax.lax.while_loop(more, step, state)
     return best_t, best_i
 

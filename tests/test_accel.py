@@ -124,8 +124,9 @@ def test_two_levels_every_cluster_box_is_in_its_group_box_and_empty_ones_are_nev
 
 
 def test_the_group_size_follows_the_sphere_count_alone():
-    # One group would hold every cluster of the book's 487 spheres: one level, as before.
-    assert accel.clusters_per_group(486) == 0
+    # One group would hold every cluster of the book's 487 spheres: one level, as before; and
+    # so would 1,940 spheres, where one level was still the faster.
+    assert accel.clusters_per_group(486) == accel.clusters_per_group(1939) == 0
     assert accel.clusters_per_group(8100) == accel.GROUP
     _, world = prepare(wide_cover_scene(45))  # 8,100 spheres: two levels, groups of GROUP
     clusters = world.shapes[0].clusters
@@ -211,6 +212,16 @@ def test_a_gpu_sized_wavefront_runs_here_and_gives_the_same_image(cover, key):
     assert stats.samples == camera.image_width * camera.image_height
     # The same samples; only the order in which a pixel's samples are summed may differ.
     np.testing.assert_allclose(np.asarray(wide), np.asarray(narrow), atol=1e-6)
+
+
+def test_two_levels_render_the_same_image_on_every_device(cover, key):
+    # The renderer shards the wavefront over the CPU devices (shard_map): the loop's state must
+    # vary with the ray there too. The one-level kernel at these settings was compiled just above.
+    _, camera, world = cover
+    two, _ = render_prepared(camera, _with_groups(world, 3), key, 1, 3)
+    one, _ = render_prepared(camera, world, key, 1, 3)
+    diff = np.abs(np.asarray(two) - np.asarray(one))
+    assert np.mean(diff == 0) > 0.9 and diff.max() < 0.02  # float rounding only, as above
 
 
 def test_the_sphere_count_benchmark_puts_brute_force_beside_the_clusters(tmp_path):
