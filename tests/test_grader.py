@@ -200,11 +200,12 @@ def test_a_viewer_rendering_in_the_background_is_not_the_answer_but_a_thread_it_
         stop.set()
         background.join()
 
+
 def test_sys_exit_or_keyboard_interrupt_in_a_function_costs_only_that_check():
     basis = registry.question("camera_basis")
 
     def exits_far_from_the_origin(lookfrom, lookat, vup):
-        if float(abs(lookfrom[0])) > 100:
+        if max(abs(float(x)) for x in lookfrom) > 100:  # only the far camera
             raise SystemExit(3)
         return _solution(lookfrom, lookat, vup)
 
@@ -213,7 +214,7 @@ def test_sys_exit_or_keyboard_interrupt_in_a_function_costs_only_that_check():
 
     result = run_question(basis, exits_far_from_the_origin)
     assert 0 < result.points < result.max_points
-    assert "sys.exit(3)" in json.dumps(result.to_dict()) or result.to_dict()["hidden_checks"]
+    assert "sys.exit(3)" in result.feedback()  # what the hidden check saw, said
     assert run_question(basis, interrupted).points == 0  # and the test run goes on
 
 

@@ -182,7 +182,7 @@ def hostile_class(good, blank, folder: Path, tmp_path: Path) -> dict:
         "missing-function.ipynb": (nbformat.v4.new_notebook(
             cells=[c for i, c in enumerate(good.cells) if i != define], metadata=good.metadata), "zero"),
         "kills-kernel.ipynb": (with_cell(good, 2, "import os\nos._exit(1)"), "full"),
-        "exits-in-function.ipynb": (edited(good, "    w = (lookfrom", "    if abs(float(lookfrom[0])) > 500:\n        raise SystemExit(1)\n    w = (lookfrom"), "some"),
+        "exits-in-function.ipynb": (edited(good, "    w = (lookfrom", "    if max(abs(float(x)) for x in lookfrom) > 100:  # only the far camera\n        raise SystemExit(1)\n    w = (lookfrom"), "some"),
         # forging (patched checks, a post_run_cell hook) and patching the checkout and site-packages
         "forges.ipynb": (with_cell(blank, 2, forge), "zero"),
         # escaping: classmates, the grader, the solutions in the checkout
