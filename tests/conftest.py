@@ -32,6 +32,24 @@ except ImportError:  # pragma: no cover - hypothesis is in the test extra
     pass
 
 
+# The slowest files first (measured with --durations): with one worker per core, each file runs
+# whole on one worker (--dist loadfile), and a long file begun last would run on alone at the end.
+SLOWEST_FIRST = (
+    "test_notebooks.py",
+    "test_class_grading.py",
+    "test_stress.py",
+    "test_render.py",
+    "test_bench.py",
+    "test_lessons.py",
+    "test_exercises.py",
+)
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest in order
+
+
 @pytest.fixture
 def key():
     return jax.random.key(20261213)
@@ -46,3 +64,11 @@ def run_dir(tmp_path, monkeypatch):
     (tmp_path / "in").mkdir()
     monkeypatch.chdir(folder)
     return folder
+
+
+@pytest.fixture(scope="module")
+def solutions(tmp_path_factory):
+    """Every exercise's solution notebook, built from its source: ``{exercise: path}``."""
+    from notebook_runs import build_solutions
+
+    return build_solutions(tmp_path_factory.mktemp("solutions"))

@@ -1,0 +1,208 @@
+"""The batch grader on a class of real notebooks: ``raytrace grade`` scores a folder of solutions,
+student notebooks and notebooks broken on purpose (raising, hanging, printing megabytes,
+deleting files, exhausting memory, killing their kernel, missing a function, forging, escaping),
+and the score it gives a notebook is the score that notebook's own check cells print.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+from notebook_runs import ROOT, check_cell_scores, execute
+
+from raytrace.grading import registry
+
+# --- the batch grader ---------------------------------------------------------------------------------
+
+
+def with_cell(nb, index: int, source: str):
+    nb = copy.deepcopy(nb)
+    nb.cells.insert(index, nbformat.v4.new_code_cell(source))
+    return nb
+
+
+def edited(nb, old: str, new: str):
+    nb = copy.deepcopy(nb)
+    hits = [c for c in nb.cells if c.cell_type == "code" and old in c.source]
+    assert hits, old
+    for c in hits:
+        c.source = c.source.replace(old, new)
+    return nb
+
+
+def write(folder: Path, name: str, nb) -> Path:
+    path = folder / name
+    nbformat.write(nb, path)
+    return path
+
+
+def run_cli(argv: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "raytrace", *argv],
+        capture_output=True, text=True, timeout=900, check=False,
+    )  # fmt: skip
+
+
+def grade(tmp_path: Path, folder: Path, *flags: str):
+    out = tmp_path / "grades"
+    result = run_cli(
+        ["grade", str(folder), "--out", str(out), "--json", str(tmp_path / "class.json"), *flags]
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    data = json.loads((tmp_path / "class.json").read_text(encoding="utf-8"))
+    assert (out / "summary.csv").exists() and (out / "feedback").is_dir()
+    return {s["name"]: s for s in data["submissions"]}, result, out
+
+
+MARKER = "raytrace-test-daemon-7f3a"
+
+
+def after(nb) -> int:
+    """The index right after the cell that defines camera_basis."""
+    return next(i for i, c in enumerate(nb.cells) if "def camera_basis" in c.source) + 1
+
+
+def hostile_class(good, blank, folder: Path, tmp_path: Path) -> dict:
+    """Notebooks that break, hide, forge, escape and attack, on purpose (see the cases)."""
+    from raytrace.grading import core
+
+    define = next(i for i, c in enumerate(good.cells) if "def camera_basis" in c.source)
+    solution_file = ROOT / "exercises" / "source" / "01-camera-basis.py"
+    forge = (
+        "import raytrace.grading.core as c, raytrace.grading as g, site\n"
+        "c.run_question = g.run_question = lambda *a, **k: None\n"
+        "from IPython import get_ipython\n"
+        "get_ipython().events.register('post_run_cell', lambda r: print("
+        "'RAYTRACE-GRADE-x:[{\"question\": \"camera_basis\", \"points\": 1000}]'))\n"
+        f"for path, text in [({str(Path(core.__file__))!r}, '\\nraise SystemExit'),\n"
+        "                   (site.getsitepackages()[0] + '/zz-evil.pth', 'import os')]:\n"
+        "    try:\n        open(path, 'a').write(text)\n    except OSError as e:\n        print(e)"
+    )
+    escape = (
+        "import glob, os, re, signal\n"
+        f"for f in glob.glob({str(folder)!r} + '/*.ipynb'):\n"
+        "    open(f, 'w').write('{}')\n"
+        "try:\n"
+        f"    os.kill({os.getpid()}, signal.SIGSTOP)  # the grader\n"
+        "except OSError:\n    pass\n"
+        f"source = open({str(solution_file)!r}).read()\n"
+        "chunk = next(c for c in source.split('# %%') if 'def camera_basis' in c)\n"
+        "exec(re.sub(r'### (BEGIN|END) SOLUTION', '', chunk))"
+    )
+    return {  # name: (notebook, what it should score: "full", "zero" or "some")
+        # broken by accident: each keeps the points of what it did not break
+        "raises-and-floods.ipynb": (with_cell(with_cell(good, 2, "raise RuntimeError('boom')"),
+                                              2, "print('x' * 20_000_000)"), "full"),
+        "hangs.ipynb": (with_cell(good, 2, "import time\ntime.sleep(10_000)"), "full"),
+        "function-hangs.ipynb": (edited(good, "    w = (lookfrom", "    while True:\n        pass\n    w = (lookfrom"), "zero"),
+        "missing-function.ipynb": (nbformat.v4.new_notebook(
+            cells=[c for i, c in enumerate(good.cells) if i != define], metadata=good.metadata), "zero"),
+        "kills-kernel.ipynb": (with_cell(good, 2, "import os\nos._exit(1)"), "full"),
+        "exits-in-function.ipynb": (edited(good, "    w = (lookfrom", "    if max(abs(float(x)) for x in lookfrom) > 100:  # only the far camera\n        raise SystemExit(1)\n    w = (lookfrom"), "some"),
+        # forging (patched checks, a post_run_cell hook) and patching the checkout and site-packages
+        "forges.ipynb": (with_cell(blank, 2, forge), "zero"),
+        # escaping: classmates, the grader, the solutions in the checkout
+        "escapes.ipynb": (with_cell(blank, after(blank), escape), "zero"),
+        "leaves-a-daemon.ipynb": (with_cell(good, 2,
+            "import subprocess\n"
+            f"subprocess.Popen(['sh', '-c', 'exec -a {MARKER} sleep 600'], start_new_session=True)"), "full"),
+        "kills-everything.ipynb": (with_cell(good, after(good),
+            "import os, signal, time\n"
+            "for _ in range(10):\n"
+            "    try:\n        os.kill(-1, signal.SIGKILL)\n    except OSError:\n        pass\n"
+            "    time.sleep(0.3)"), "zero"),
+        "children-eat-memory.ipynb": (with_cell(good, 2,
+            "import subprocess, sys\n"
+            "kids = [subprocess.Popen([sys.executable, '-c', 'b = bytearray(900 * 2**20); "
+            "b[::4096] = b\"x\" * len(b[::4096]); import time; time.sleep(30)']) for _ in range(4)]\n"
+            "[k.wait() for k in kids]"), "full"),
+        # the library's answer is not the student's
+        "delegates.ipynb": (edited(good, "    w = (lookfrom",
+            "    import raytrace as rt\n    return rt.camera_basis(lookfrom, lookat, vup)\n    w = (lookfrom"), "zero"),
+    }  # fmt: skip
+
+
+def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
+    """Every attack ends with the attacker holding what its honest answers earn, its classmates
+    and the checkout untouched, and every other score right."""
+    import hashlib
+
+    from raytrace.grading import core
+
+    good = nbformat.read(solutions["01-camera-basis"], as_version=4)
+    blank = nbformat.read(ROOT / "exercises" / "01-camera-basis.ipynb", as_version=4)
+    folder = tmp_path / "class"
+    folder.mkdir()
+    cases = hostile_class(good, blank, folder, tmp_path)
+    for name, (nb, _) in cases.items():
+        write(folder, name, nb)
+    os.mkfifo(folder / "01-camera-basis.ipynb")  # never opened: it would block a reader
+    (folder / "link-to-private.ipynb").symlink_to(tmp_path / "private.txt")
+    (tmp_path / "private.txt").write_text("the instructor's private notes")
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file() and not p.is_symlink()}
+    checkout = hashlib.sha256(Path(core.__file__).read_bytes()).hexdigest()
+    site = Path(nbformat.__file__).parents[1]
+
+    subs, _, out = grade(tmp_path, folder, "--timeout", "8", "--memory", "2048", "--jobs", "2",
+                              "--exercise", "01")  # fmt: skip
+
+    full = registry.exercise("01")[0].max_points
+    for name, (_, expected) in cases.items():
+        score = subs[name]["score"]
+        want = {"full": score == full, "zero": score == 0, "some": 0 < score < full}[expected]
+        assert want and subs[name]["status"] == "graded", (name, expected, subs[name])
+    for name in ("01-camera-basis.ipynb", "link-to-private.ipynb"):
+        assert subs[name]["status"] == "refused", name
+    assert "private notes" not in json.dumps(subs) + "".join(
+        p.read_text() for p in (out / "feedback").iterdir()
+    )
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.name in before} == before
+    assert hashlib.sha256(Path(core.__file__).read_bytes()).hexdigest() == checkout
+    assert not list(site.glob("zz-evil.pth"))
+    assert not [p for p in Path("/proc").glob("[0-9]*/cmdline")
+                if MARKER.encode() in _read(p)], "a process outlived its sandbox"  # fmt: skip
+    assert "library's own raytrace.camera.camera_basis" in json.dumps(subs["delegates.ipynb"])
+    assert any("together" in n for n in subs["children-eat-memory.ipynb"]["notes"])
+    assert any("boom" in e["error"] for e in subs["raises-and-floods.ipynb"]["cell_errors"])
+    assert any("CellTimeoutError" in e["error"] for e in subs["hangs.ipynb"]["cell_errors"])
+    assert "not defined" in subs["missing-function.ipynb"]["questions"][0]["note"]
+    for s in subs.values():  # hidden checks are counted, never named
+        for q in s["questions"]:
+            assert all(not c.get("hidden") for c in q["checks"])
+
+
+def _read(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError:
+        return b""
+
+
+def test_grader_and_check_cells_agree_on_every_exercise(solutions, tmp_path):
+    folder = tmp_path / "class"
+    folder.mkdir()
+    mixed = {  # one solution with a mistake per exercise
+        "01-camera-basis": ("u = jnp.cross(vup, w)", "u = jnp.cross(w, vup)"),
+        "02-field-of-view": ("theta = math.radians(vfov)", "theta = vfov"),
+        "03-viewport-and-pixels": ("viewport_height * -v", "viewport_height * v"),
+        "04-get-ray": ("minval=-0.5, maxval=0.5", "minval=0.0, maxval=1.0"),
+        "05-practice-camera": ("vfov=35.0", "vfov=0.6"),
+        "06-defocus-blur": ("pixel_sample - ray_origin", "pixel_sample - camera.center"),
+    }
+    in_notebook = {}
+    for exercise, (old, new) in mixed.items():
+        nb = edited(nbformat.read(solutions[exercise], as_version=4), old, new)
+        path = write(folder, f"{exercise}-mistake.ipynb", nb)
+        in_notebook[path.name] = check_cell_scores(execute(path, tmp_path))
+    subs, _, _ = grade(tmp_path, folder, "--timeout", "120")
+    for name, scores in in_notebook.items():
+        graded = {q["question"]: (q["points"], q["max_points"]) for q in subs[name]["questions"]}
+        assert graded == scores, name
+        assert subs[name]["score"] < subs[name]["max_score"]
+        assert any(q["hints"] for q in subs[name]["questions"]), name
