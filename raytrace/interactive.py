@@ -3,7 +3,8 @@
 Sliders for the orbit angle and elevation about ``lookat``, the distance from it, ``vfov``,
 ``defocus_angle`` and ``focus_dist``. Moving one renders a 1-sample preview at once; while the
 sliders rest, more 1-sample passes are added into the picture until ``max_spp``. The label under
-the picture gives the preview's frames per second and the samples so far.
+the picture gives the preview's frames per second and the samples so far. Refining waits while a
+notebook cell runs, so the viewer never slows the student's own code (a check cell, a render).
 
 It never recompiles when a slider moves: every slider is a traced float (the camera a
 ``Camera`` of arrays, the scene moved into its frame by ``world.prepare`` on the host), and the
@@ -197,6 +198,15 @@ def _png(image: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
+def _shell():
+    """The IPython shell this runs in, or None (a script, a test)."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return None
+    return get_ipython()
+
+
 class Interactive:
     """The widget ``interactive`` returns: ``sliders`` (by name), ``picture``, ``label``, the
     ``viewer`` behind them, and ``widget`` (what a notebook displays)."""
@@ -227,16 +237,23 @@ class Interactive:
         self.label = widgets.Label()
         self.widget = widgets.VBox([self.picture, self.label, *self.sliders.values()])
         self._moved = threading.Event()
+        self._cells_idle = threading.Event()  # set while no notebook cell is running
+        self._cells_idle.set()
+        shell = _shell()
+        if shell is not None:  # IPython tells us when a cell starts and ends
+            shell.events.register("pre_run_cell", self._cell_starts)
+            shell.events.register("post_run_cell", self._cell_ends)
         for name, slider in self.sliders.items():
             slider.observe(functools.partial(self._on_change, name), names="value")
+        self.background, self._lock, self._refining = background, threading.Lock(), None
         self.show(viewer.preview())
-        if background:
-            threading.Thread(target=self._refine_while_resting, daemon=True).start()
+        self._start_refining()
 
     def _on_change(self, name, change) -> None:
         self.viewer.set(**{name: change["new"]})
         self._moved.set()
         self.show(self.viewer.preview())
+        self._start_refining()
 
     def show(self, image) -> None:
         self.picture.value = _png(image)
@@ -247,13 +264,30 @@ class Interactive:
         if self.viewer.spp < self.max_spp:
             self.show(self.viewer.refine())
 
+    def _cell_starts(self, *_) -> None:
+        self._cells_idle.clear()
+
+    def _cell_ends(self, *_) -> None:
+        self._cells_idle.set()
+
     def _refine_while_resting(self) -> None:
         while True:
+            with self._lock:
+                if self.viewer.spp >= self.max_spp:  # done: the next slider move starts anew
+                    self._refining = None
+                    return
+            self._cells_idle.wait()  # a cell is running: it has the CPU, not the viewer
             if self._moved.wait(0.15):  # a slider moved: let it rest a moment first
                 self._moved.clear()
                 continue
-            if self.viewer.spp < self.max_spp:
+            if self._cells_idle.is_set():
                 self.refine()
+
+    def _start_refining(self) -> None:
+        with self._lock:
+            if self.background and self._refining is None:
+                self._refining = threading.Thread(target=self._refine_while_resting, daemon=True)
+                self._refining.start()
 
     def _repr_mimebundle_(self, **kwargs):
         return self.widget._repr_mimebundle_(**kwargs)

@@ -50,6 +50,51 @@ def test_moving_any_slider_never_recompiles():
     assert "fps" in ui.label.value and "3 spp" in ui.label.value
 
 
+class FakeShell:
+    """IPython's ``events`` as far as the viewer uses them: who listens to cells starting/ending."""
+
+    def __init__(self):
+        self.listeners = {}
+        self.events = self
+
+    def register(self, event, callback):
+        self.listeners.setdefault(event, []).append(callback)
+
+    def trigger(self, event):
+        for callback in self.listeners.get(event, ()):
+            callback(None)
+
+
+def _wait_for(condition, seconds=60.0):
+    import time
+
+    end = time.monotonic() + seconds
+    while not condition() and time.monotonic() < end:
+        time.sleep(0.05)
+    return condition()
+
+
+def test_refining_waits_while_a_cell_runs_and_starts_again_after_a_move(monkeypatch):
+    """The viewer refines on its own thread only while no notebook cell runs: a student's check
+    cell gets the CPU. It stops at max_spp, and a slider move starts it again."""
+    import sys
+    import time
+
+    module = sys.modules["raytrace.interactive"]  # (rt.interactive is the function)
+    shell = FakeShell()
+    monkeypatch.setattr(module, "_shell", lambda: shell)
+    ui = interactive(SCENE, width=16, max_depth=2, max_spp=3)
+    shell.trigger("pre_run_cell")  # the next cell starts (a check cell)
+    spp = ui.viewer.spp
+    time.sleep(1.0)
+    assert ui.viewer.spp == spp  # nothing refined while the cell ran
+    shell.trigger("post_run_cell")
+    assert _wait_for(lambda: ui.viewer.spp == 3 and ui._refining is None)
+    ui.sliders["vfov"].value = 50.0  # a new picture: refined again, up to max_spp
+    assert _wait_for(lambda: ui.viewer.spp == 3 and ui._refining is None)
+    assert "3 spp" in ui.label.value
+
+
 def test_the_start_view_is_the_scene_camera():
     viewer = Viewer(SCENE, width=16)
     np.testing.assert_allclose(
