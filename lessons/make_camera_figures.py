@@ -363,15 +363,16 @@ DIAGRAMS = (vfov_diagram, frame_diagram, viewport_diagram)
 RENDERS = (field_of_view, positions, up_and_handedness, samples_per_pixel)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Every figure; ``--diagrams`` draws only the diagrams (a few seconds, no rendering)."""
+def main(argv: list[str] | None = None, diagrams=DIAGRAMS, renders=RENDERS, script=__file__) -> int:
+    """Every figure; ``--diagrams`` draws only the diagrams (a few seconds, no rendering). The
+    sibling script passes its own ``diagrams`` and ``renders``."""
     argv = sys.argv[1:] if argv is None else argv
     if set(argv) - {"--diagrams"}:
-        print(f"usage: {Path(__file__).name} [--diagrams]", file=sys.stderr)
+        print(f"usage: {Path(script).name} [--diagrams]", file=sys.stderr)
         return 2
     FIGURES.mkdir(exist_ok=True)
     t0 = time.perf_counter()
-    for make in DIAGRAMS if argv else DIAGRAMS + RENDERS:
+    for make in diagrams if argv else diagrams + renders:
         make()
     print(f"done in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -12,7 +12,6 @@ three minutes on two cores; run it from anywhere: ``.venv/bin/python lessons/mak
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -224,16 +223,7 @@ RENDERS = (sky_gradient, normals, antialiasing, three_materials, defocus)
 
 def main(argv: list[str] | None = None) -> int:
     """Every figure; ``--diagrams`` draws only the diagrams (a few seconds, no rendering)."""
-    argv = sys.argv[1:] if argv is None else argv
-    if set(argv) - {"--diagrams"}:
-        print(f"usage: {Path(__file__).name} [--diagrams]", file=sys.stderr)
-        return 2
-    FIGURES.mkdir(exist_ok=True)
-    t0 = time.perf_counter()
-    for make in DIAGRAMS if argv else DIAGRAMS + RENDERS:
-        make()
-    print(f"done in {time.perf_counter() - t0:.0f} s")
-    return 0
+    return figs.main(argv, DIAGRAMS, RENDERS, __file__)
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ import numpy as np
 
 from .batch import loop_render, orbit_cameras, render_batch_with_stats
 from .cache import default_cache_dir
-from .files import write_atomic
+from .files import save_figure, write_atomic
 from .render import render_per_ray_compiled, render_with_stats
 from .scene import Lambertian, Scene, builtin_scene, scene_to_dict
 
@@ -413,12 +413,7 @@ def plot(result: dict, path: Path) -> None:
     ax.set_title("raytrace: time against error")
     ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
-    import io
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    write_atomic(path, buffer.getvalue())
+    save_figure(fig, path)
 
 
 def write(result: dict, out_dir: Path) -> list[Path]:

@@ -13,7 +13,6 @@ on whatever accelerator JAX sees, with the lane count it uses there.
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import sys
 from pathlib import Path
@@ -21,7 +20,7 @@ from pathlib import Path
 import jax
 
 from . import accel
-from .files import write_atomic
+from .files import save_figure, write_atomic
 from .render import default_lanes, render_prepared
 from .scenes_gen import SCALING_GRIDS, wide_cover_scene
 from .world import prepare
@@ -164,10 +163,7 @@ def plot(result: dict, path: Path) -> None:
     ax.set_title(f"raytrace: cost of a ray against scene size ({result['device']})")
     ax.legend()
     ax.grid(True, which="both", alpha=0.3)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    write_atomic(path, buffer.getvalue())
+    save_figure(fig, path)
 
 
 def write(result: dict, out_dir: Path) -> list[Path]:

@@ -27,4 +27,17 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
-__all__ = ["write_atomic"]
+def save_figure(fig, path: str | os.PathLike) -> None:
+    """A matplotlib figure as a PNG at ``path``, written whole (see :func:`write_atomic`), and
+    closed."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    write_atomic(path, buffer.getvalue())
+
+
+__all__ = ["save_figure", "write_atomic"]
