@@ -31,7 +31,8 @@ spheres).
   per step, nearest first, and when no cluster left in this group starts before the nearest
   hit, moves on in the same step to the next group in entry order, slab-testing its clusters.
   It stops when neither the group nor any later group starts before the hit. At 8,100 spheres a
-  ray tests 16 group boxes, then 16 cluster boxes per group entered, instead of 253 and 253.
+  ray tests 16 group boxes, then 16 cluster boxes per group entered, instead of 253 and 253,
+  and takes 1.4 steps on average (a wavefront's slowest ray about 5).
   One loop, not a loop over groups around a loop over clusters: under ``vmap`` each loop runs
   as long as its slowest lane, and nested loops would pay that at both levels.
 * **Memory laid out for the gathers.** Under ``vmap`` every per-ray read of "cluster ``c``" is
@@ -44,8 +45,8 @@ entry in the loop's state cost a full pass over it per step; sorting the entries
 the next box by a scan of the entries, as here, won. A binary BVH walked without a stack takes
 about two steps per node visited, dozens per ray, so it was not built. For the second level,
 slicing a group's cluster boxes out of ``[3, C]`` rows (three strided gathers) made the step
-about 1.5 times slower than the packed ``[G, 6, S]`` rows; the packed spheres gained 5-10% more
-and also speed up one level. Groups of 8 and of 16 measured within the noise of each other at
+about 1.5 times slower than the packed ``[G, 6, S]`` rows; the packed spheres gained 5-15% more
+at 8,100 spheres (nothing measurable at 487). Groups of 8 and of 16 measured within the noise of each other at
 8,100 spheres, and so did clusters of 16 spheres; 16 clusters of 32 were as fast as any. A
 two-level step costs more than a one-level one (at the book's 487 spheres, 16 clusters in one
 group, about 1.3x per nearest hit), so scenes of up to ``MIN_GROUPS * GROUP`` clusters keep one
