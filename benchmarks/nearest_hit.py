@@ -143,8 +143,13 @@ def load_accel(path):
     return module
 
 
+def _level_name(group):
+    return f"groups of {group}" if group else "one level"
+
+
 def render_main(args):
-    """Whole renders, with one level of boxes, two and the baseline, interleaved."""
+    """Whole renders, with one level of boxes, two (each ``--groups``) and the baseline,
+    interleaved."""
     width, spp, depth = 200, 2, 50
     baseline = load_accel(args.baseline) if args.baseline else None
     runs = []  # (spheres, variant, camera, world)
@@ -154,9 +159,12 @@ def render_main(args):
         spheres = plain(world.shapes[0])
         c64 = prepare_float64(scene)
         n = spheres.radius.shape[0]
-        variants = {"one level": accel.ClusteredSpheres(spheres, accel.build(*c64, group=0))}
-        if accel.clusters_per_group(n):
-            variants["two levels"] = accel.ClusteredSpheres(spheres, accel.build(*c64))
+        variants = {}
+        for group in args.groups:
+            if group and -(-n // accel.WIDTH) <= group:
+                continue  # one group would hold every cluster
+            clusters = accel.build(*c64, group=group)
+            variants[_level_name(group)] = accel.ClusteredSpheres(spheres, clusters)
         if baseline is not None:
             variants["baseline"] = baseline.ClusteredSpheres(spheres, baseline.build(*c64))
         for name, shape in variants.items():
@@ -185,7 +193,7 @@ def render_main(args):
     if len(sizes) < 2:
         return
     small, large = sizes[0], sizes[-1]
-    chosen = lambda n: "two levels" if accel.clusters_per_group(n) else "one level"
+    chosen = lambda n: _level_name(accel.clusters_per_group(n))
     pairs = {
         f"as built now ({chosen(large)} / {chosen(small)})": (chosen(large), chosen(small)),
         "one level at both": ("one level", "one level"),

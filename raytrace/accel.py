@@ -86,8 +86,8 @@ GROUP = 16
 MIN_GROUPS = 6
 """Scenes with more than ``MIN_GROUPS * GROUP`` clusters (about 3,000 spheres) get the second
 level. Measured per nearest hit (``benchmarks/nearest_hit.py``, one device): at 1,940 spheres
-(61 clusters) one level was about 1.2x faster than two, at 8,100 (253) two were about 2x faster
-than one; one level's cost grows about linearly in the clusters, two levels' barely, and the
+(61 clusters) one level was about 1.2x faster than two, at 8,100 (253) two were 1.5-2x faster
+than one (whole renders: 1.15x and 1.7x); one level's cost grows about linearly in the clusters, two levels' barely, and the
 lines cross near 95 clusters."""
 
 BIG = 8.0
