@@ -41,11 +41,18 @@ step's arrays stay in its caches (4,096 lanes ran slower, measured)."""
 LANES_BY_PLATFORM = {"cpu": DEFAULT_LANES, "gpu": 2**18, "cuda": 2**18, "rocm": 2**18}
 """A GPU hides its memory latency with many threads: it wants 10^5-10^6 paths in flight."""
 
+REFILL_SHARES = (0.5,)
+"""How many camera rays a step may build, as shares of its lanes (see ``_step``). Paths on the
+book's scenes last 2-3 segments, so about 1 lane in 2.7 ends per step, and fewer than half of
+them in 97% of steps on ``lesson_camera`` (89% on the cover). Measured with
+``benchmarks/profile_step.py --steps-only``: half the lanes takes 17-19% off a step of
+``lesson_camera`` (a quarter and a half: no better); with defocus (the cover) the compacted
+build was 2-8% slower than one per lane, so a defocus camera keeps one per lane."""
+
 
 def default_lanes(platform: str | None = None) -> int:
     """Paths in flight per device for ``platform`` (default: JAX's default backend)."""
     return LANES_BY_PLATFORM.get(platform or jax.default_backend(), DEFAULT_LANES)
-
 
 
 class Progress(NamedTuple):
@@ -84,6 +91,7 @@ class _Plan(NamedTuple):
     max_depth: jax.Array
     key_data: jax.Array  # [B, ...]: the cameras' keys as raw data (see keys())
     impl: str
+    slots: tuple[int, ...]  # how many camera rays a step may build (see _step), ascending
 
     def keys(self) -> jax.Array:
         # Rewrapped where they are used: a key array that crosses into shard_map or a loop is
@@ -95,8 +103,8 @@ def _n_pixels(camera: Camera) -> int:
     return camera.image_width * camera.image_height
 
 
-def _start_paths(camera: Camera, plan: _Plan, k):
-    """Camera paths for the shard's sample numbers ``k: [lanes]``."""
+def _camera_rays(camera: Camera, plan: _Plan, k):
+    """The camera rays and path keys of the shard's sample numbers ``k: [n]``."""
     n_pixels, n_cameras = _n_pixels(camera), camera.center.shape[0]
     sample = k * plan.n_shards + plan.shard
     pixel, rest = sample % n_pixels, sample // n_pixels
@@ -110,9 +118,13 @@ def _start_paths(camera: Camera, plan: _Plan, k):
         k_camera, k_path = jax.vmap(sample_keys)(plan.keys()[b], pixel, rest // n_cameras)
         lane_camera = jax.tree.map(lambda x: x[b], camera)  # each lane's own camera
         ray = jax.vmap(get_ray)(lane_camera, k_camera, i, j)
-    return jax.vmap(camera_path, in_axes=(0, None))(ray, plan.max_depth), jax.random.key_data(
-        k_path
-    )
+    return ray, jax.random.key_data(k_path)
+
+
+def _start_paths(camera: Camera, plan: _Plan, k):
+    """Camera paths for the shard's sample numbers ``k: [n]``, and their keys' raw data."""
+    ray, k_path = _camera_rays(camera, plan, k)
+    return jax.vmap(camera_path, in_axes=(0, None))(ray, plan.max_depth), k_path
 
 
 def _select(mask, a, b):
@@ -121,7 +133,9 @@ def _select(mask, a, b):
     )
 
 
-def _plan(camera: Camera, key_data, impl, spp, max_depth, shard, n_shards: int) -> _Plan:
+def _plan(
+    camera: Camera, key_data, impl, spp, max_depth, shard, n_shards: int, slots: tuple
+) -> _Plan:
     total = spp * _n_pixels(camera) * camera.center.shape[0]
     return _Plan(
         (total - shard + n_shards - 1) // n_shards,
@@ -130,6 +144,7 @@ def _plan(camera: Camera, key_data, impl, spp, max_depth, shard, n_shards: int) 
         jnp.asarray(max_depth, jnp.int32),
         key_data,
         impl,
+        slots,
     )
 
 
@@ -148,8 +163,17 @@ def _init(camera: Camera, world: World, plan: _Plan, lanes: int) -> Wavefront:
     )
 
 
+def _varying_like(tree, ref):
+    """``tree`` plus a zero taken from ``ref``: inside shard_map, a switch's branches must agree
+    on what varies between devices, and a pinhole camera's origin varies in one branch (picked
+    by rank) but not in the other. XLA folds the zero away."""
+    zero = ref.reshape(-1)[0] * 0
+    return jax.tree.map(lambda x: x + zero.astype(x.dtype), tree)
+
+
 def _step(camera: Camera, world: World, plan: _Plan, state: Wavefront) -> Wavefront:
     n_images = state.image.shape[0]  # B * P: camera b's pixel p is row b * P + p
+    lanes = state.sample.shape[0]
     active = state.sample < plan.total
     k_path = jax.random.wrap_key_data(state.k_path, impl=plan.impl)
     keys = jax.vmap(jax.random.fold_in)(k_path, state.bounces)
@@ -158,12 +182,38 @@ def _step(camera: Camera, world: World, plan: _Plan, state: Wavefront) -> Wavefr
     target = jnp.where(active, row, n_images)  # idle lanes: out of range, dropped
     image = state.image.at[target].add(radiance, mode="drop")
     ended = done & active
-    # Lanes whose path ended take the next samples in line, in lane order.
+    # Lanes whose path ended take the next samples in line, in lane order. Their camera rays
+    # are built for a compacted few: the refilling lanes are ranked, the smallest of
+    # ``plan.slots`` that holds them all builds rays for its first slots, and each lane takes
+    # the one of its rank. Most steps refill far fewer lanes than there are (about 1 in 2.7),
+    # so half the building is saved; a step that refills more (the sky, where paths end at
+    # once) builds one for every lane. No lane waits, so the schedule is the same either way.
     refill = done | ~active
-    new_sample = jnp.minimum(
-        state.next_sample + jnp.cumsum(refill, dtype=jnp.int32) - 1, plan.total
-    )
-    fresh, fresh_keys = _start_paths(camera, plan, new_sample)
+    rank = jnp.cumsum(refill, dtype=jnp.int32) - 1
+    new_sample = jnp.minimum(state.next_sample + rank, plan.total)
+
+    def build(n):
+        def rays(_):
+            if n >= lanes:
+                out = _camera_rays(camera, plan, new_sample)
+            else:
+                first = jnp.minimum(state.next_sample + jnp.arange(n, dtype=jnp.int32), plan.total)
+                slot = jnp.clip(rank, 0, n - 1)
+                out = jax.tree.map(lambda x: x[slot], _camera_rays(camera, plan, first))
+            return _varying_like(out, rank)
+
+        return rays
+
+    # Measured: with defocus the compaction costs more than it saves (see REFILL_SHARES).
+    sizes = [] if camera.defocus else [n for n in plan.slots if n < lanes]
+    sizes.append(lanes)
+    if len(sizes) == 1:
+        ray, fresh_keys = build(lanes)(None)
+    else:
+        wanted = rank[-1] + 1
+        which = jnp.sum(wanted > jnp.asarray(sizes[:-1], jnp.int32), dtype=jnp.int32)
+        ray, fresh_keys = jax.lax.switch(which, [build(n) for n in sizes], None)
+    fresh = jax.vmap(camera_path, in_axes=(0, None))(ray, plan.max_depth)
     return Wavefront(
         sample=jnp.where(refill, new_sample, state.sample),
         path=_select(refill, fresh, path),
@@ -198,23 +248,37 @@ def _one_shard(run, shard, *state):
     return jax.tree.map(lambda x: x[None], out)
 
 
+def refill_slots(lanes: int) -> tuple[int, ...]:
+    """The numbers of camera rays a step may build: ``REFILL_SHARES`` of ``lanes``, ascending."""
+    return _slot_sizes(lanes, [round(lanes * share) for share in REFILL_SHARES])
+
+
+def _slot_sizes(lanes: int, sizes) -> tuple[int, ...]:
+    return tuple(sorted({int(n) for n in sizes if 1 <= int(n) < lanes}))
+
+
 @functools.cache
-def _kernels(n_shards: int, lanes: int, impl: str):
+def _kernels(n_shards: int, lanes: int, impl: str, slots: tuple | None = None):
     """``(start, advance, shard_ids)``, jitted, over a leading axis of shards (one per device):
     each device runs its own wavefront loop, with no communication until the images are summed.
-    The camera has a leading axis ``B`` (one camera: ``B = 1``)."""
+    The camera has a leading axis ``B`` (one camera: ``B = 1``). ``slots``: see
+    ``refill_slots`` (the default)."""
+    slots = refill_slots(lanes) if slots is None else _slot_sizes(lanes, slots)
 
     def start(camera, world, key_data, spp, max_depth, shard):
         def run(sh):
             return _init(
-                camera, world, _plan(camera, key_data, impl, spp, max_depth, sh, n_shards), lanes
+                camera,
+                world,
+                _plan(camera, key_data, impl, spp, max_depth, sh, n_shards, slots),
+                lanes,
             )
 
         return _one_shard(run, shard)
 
     def advance(camera, world, key_data, spp, max_depth, steps, shard, state):
         def run(sh, st):
-            plan = _plan(camera, key_data, impl, spp, max_depth, sh, n_shards)
+            plan = _plan(camera, key_data, impl, spp, max_depth, sh, n_shards, slots)
             return _advance(camera, world, plan, steps, st)
 
         return _one_shard(run, shard, state)
@@ -263,11 +327,14 @@ def render_prepared(
     batched: bool = False,
     shards: int | None = None,
     keys: jax.Array | None = None,
+    _slots: tuple[int, ...] | None = None,
 ) -> tuple[jax.Array, RenderStats]:
     """Render an already prepared ``(camera, world)``; see ``render``. Returns the linear image
     ``[H, W, 3]`` (``[B, H, W, 3]`` when ``batched``) and timing figures. When ``batched``,
     camera ``b`` draws from ``fold_in(key, b)``, or from ``keys[b]`` if ``keys`` (a ``[B]`` key
-    array) is given; ``key`` is then unused."""
+    array) is given; ``key`` is then unused. ``_slots`` (for benchmarks and tests): the
+    numbers of camera rays a step may build (default ``refill_slots(lanes)``; ``()``: one per
+    lane at every step, as before they were compacted)."""
     spp = whole_at_least("samples_per_pixel", samples_per_pixel)
     max_depth = whole_at_least("max_depth", max_depth)
     lanes = whole_at_least("lanes", default_lanes() if lanes is None else lanes)
@@ -295,7 +362,8 @@ def render_prepared(
         keys = key[None]
     impl = str(jax.random.key_impl(keys))
     key = jax.random.key_data(keys)
-    start, advance, shard = _kernels(n_shards, int(lanes), impl)
+    slots = refill_slots(lanes) if _slots is None else _slot_sizes(lanes, _slots)
+    start, advance, shard = _kernels(n_shards, int(lanes), impl, slots)
     # Compile ahead of time, so the figures separate compiling from tracing (both are cached:
     # a second render of the same shapes compiles nothing).
     t_compile = time.perf_counter()

@@ -322,3 +322,47 @@ def test_renderer_state_does_not_grow_with_samples_per_pixel():
 
     assert state_bytes(1) == state_bytes(10_000)
     assert state_bytes(1) < 64 * 36 * 3 * 4 + 256 * 200  # the image plus ~200 bytes per lane
+
+
+@pytest.mark.parametrize(
+    "lanes,slots,depth",
+    [
+        (64, (8,), 1),  # every path ends at every step: always more than the 8 slots
+        (64, (8, 24), 30),  # a mixture: steps that fit in 8 or 24 slots and steps that do not
+        (37, (5,), 6),  # lanes not a multiple of anything
+    ],
+)
+def test_bounded_refill_gives_the_per_ray_image(key, lanes, slots, depth):
+    scene = rt.builtin_scene("lesson_wide").with_camera(image_width=12)
+    camera, world = rt.prepare(scene)
+    bounded, stats = render_module.render_prepared(
+        camera, world, key, 3, depth, lanes=lanes, _slots=slots
+    )
+    every_lane, every_stats = render_module.render_prepared(
+        camera, world, key, 3, depth, lanes=lanes, _slots=()
+    )
+    # The same samples on the same lanes in the same order: the same image, bit for bit.
+    assert np.array_equal(np.asarray(bounded), np.asarray(every_lane))
+    assert stats.segments == every_stats.segments
+    readable = np.asarray(rt.render_per_ray(None, scene, key, 3, depth))
+    np.testing.assert_allclose(np.asarray(bounded), readable, atol=1e-5)
+
+
+def test_bounded_refill_keeps_each_camera_of_a_batch(key):
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=10)
+    cams = [
+        rt.camera_from_settings(scene.with_camera(lookfrom=p).camera)
+        for p in [(3.0, 3.0, 2.0), (-2.0, 2.0, 1.0)]
+    ]
+    camera, world = rt.prepare(scene, jax.tree.map(lambda *x: np.stack(x), *cams))
+    images = [
+        np.asarray(
+            render_module.render_prepared(
+                camera, world, key, 2, 8, lanes=48, _slots=slots, batched=True
+            )[0]
+        )
+        for slots in ((6, 12), ())
+    ]
+    assert images[0].shape == (2, 5, 10, 3)
+    assert np.array_equal(images[0], images[1])
+    assert not np.array_equal(images[0][0], images[0][1])  # two cameras, two pictures
