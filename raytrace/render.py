@@ -43,9 +43,9 @@ LANES_BY_PLATFORM = {"cpu": DEFAULT_LANES, "gpu": 2**18, "cuda": 2**18, "rocm": 
 
 REFILL_SHARES = (0.5,)
 """How many camera rays a step may build, as shares of its lanes (see ``_step``). Paths on the
-book's scenes last 2-3 segments, so about 1 lane in 2.7 ends per step, and fewer than half of
-them in 97% of steps on ``lesson_camera`` (89% on the cover). Measured with
-``benchmarks/profile_step.py --steps-only``: half the lanes takes 17-19% off a step of
+book's scenes last 2-3 segments, so about 1 lane in 2.7 ends per step, and at most half of
+them end in 97% of steps on ``lesson_camera`` (89% on the cover). Measured with
+``benchmarks/profile_step.py --steps-only``: half the lanes takes 12-17% off a step of
 ``lesson_camera`` (a quarter and a half: no better); with defocus (the cover) the compacted
 build was 2-8% slower than one per lane, so a defocus camera keeps one per lane."""
 
@@ -195,12 +195,10 @@ def _step(camera: Camera, world: World, plan: _Plan, state: Wavefront) -> Wavefr
     def build(n):
         def rays(_):
             if n >= lanes:
-                out = _camera_rays(camera, plan, new_sample)
-            else:
-                first = jnp.minimum(state.next_sample + jnp.arange(n, dtype=jnp.int32), plan.total)
-                slot = jnp.clip(rank, 0, n - 1)
-                out = jax.tree.map(lambda x: x[slot], _camera_rays(camera, plan, first))
-            return _varying_like(out, rank)
+                return _varying_like(_camera_rays(camera, plan, new_sample), rank)
+            first = jnp.minimum(state.next_sample + jnp.arange(n, dtype=jnp.int32), plan.total)
+            slot = jnp.clip(rank, 0, n - 1)
+            return jax.tree.map(lambda x: x[slot], _camera_rays(camera, plan, first))
 
         return rays
 
@@ -208,7 +206,7 @@ def _step(camera: Camera, world: World, plan: _Plan, state: Wavefront) -> Wavefr
     sizes = [] if camera.defocus else [n for n in plan.slots if n < lanes]
     sizes.append(lanes)
     if len(sizes) == 1:
-        ray, fresh_keys = build(lanes)(None)
+        ray, fresh_keys = _camera_rays(camera, plan, new_sample)
     else:
         wanted = rank[-1] + 1
         which = jnp.sum(wanted > jnp.asarray(sizes[:-1], jnp.int32), dtype=jnp.int32)
