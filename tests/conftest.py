@@ -32,8 +32,8 @@ except ImportError:  # pragma: no cover - hypothesis is in the test extra
     pass
 
 
-# The slowest files first (measured with --durations): with one worker per core, each file runs
-# whole on one worker (--dist loadfile), and a long file begun last would run on alone at the end.
+# The slowest files first (measured with --durations): with one worker per core (-n auto
+# --dist loadgroup), a long test begun last would run on alone at the end.
 SLOWEST_FIRST = (
     "test_notebooks.py",
     "test_class_grading.py",

@@ -6,6 +6,9 @@ import pytest
 
 from raytrace import bench
 
+# One worker runs this file: its tests share the one smoke run of the module fixture.
+pytestmark = pytest.mark.xdist_group("bench-smoke")
+
 ROW_KEYS = {
     "scene",
     "variant",
@@ -84,29 +87,15 @@ def test_files_are_written(result, tmp_path):
     assert not [p for p in (tmp_path / "out").iterdir() if p.name.startswith(".")]
 
 
-def test_cli_bench_smoke_writes_the_table_and_files(tmp_path, capsys, monkeypatch):
+def test_cli_bench_smoke_writes_the_table_and_files(result, tmp_path, capsys, monkeypatch):
+    """The command's wiring: the smoke configuration measured (the module's run above stands in
+    for measuring it again), its table printed, its files written."""
     from raytrace.cli import main
 
-    monkeypatch.setenv("RAYTRACE_CACHE_DIR", str(tmp_path / "cache" / "jax"))
-    monkeypatch.setattr(
-        bench,
-        "SMOKE",
-        bench.Config(
-            scenes=("lesson_camera",),
-            width=16,
-            max_depth=4,
-            reference_spp=8,
-            spp=(1,),
-            per_ray_spp=(1,),
-            float64_spp=(1,),
-            special_spp=(1,),
-            batch_views=2,
-            batch_width=8,
-            batch_spp=1,
-            compile_probe=False,
-        ),
-    )
+    asked = []
+    monkeypatch.setattr(bench, "run", lambda config: asked.append(config) or result)
     assert main(["bench", "--smoke", "--out", str(tmp_path / "out")]) == 0
+    assert asked == [bench.SMOKE]
     out = capsys.readouterr().out
     assert "| scene | variant |" in out and "time_vs_error.png" in out
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import nbformat
+import pytest
 from notebook_runs import ROOT, check_cell_scores, execute
 
 from raytrace.grading import registry
@@ -184,25 +185,28 @@ def _read(path: Path) -> bytes:
         return b""
 
 
-def test_grader_and_check_cells_agree_on_every_exercise(solutions, tmp_path):
+MISTAKES = {  # one solution with a mistake per exercise
+    "01-camera-basis": ("u = jnp.cross(vup, w)", "u = jnp.cross(w, vup)"),
+    "02-field-of-view": ("theta = math.radians(vfov)", "theta = vfov"),
+    "03-viewport-and-pixels": ("viewport_height * -v", "viewport_height * v"),
+    "04-get-ray": ("minval=-0.5, maxval=0.5", "minval=0.0, maxval=1.0"),
+    "05-practice-camera": ("vfov=35.0", "vfov=0.6"),
+    "06-defocus-blur": ("pixel_sample - ray_origin", "pixel_sample - camera.center"),
+}
+
+
+@pytest.mark.parametrize("exercise", list(MISTAKES))
+def test_grader_and_check_cells_agree(exercise, solutions, tmp_path):
+    """A solution with one mistake: the grader's score for each question is the score the
+    notebook's own check cells print."""
     folder = tmp_path / "class"
     folder.mkdir()
-    mixed = {  # one solution with a mistake per exercise
-        "01-camera-basis": ("u = jnp.cross(vup, w)", "u = jnp.cross(w, vup)"),
-        "02-field-of-view": ("theta = math.radians(vfov)", "theta = vfov"),
-        "03-viewport-and-pixels": ("viewport_height * -v", "viewport_height * v"),
-        "04-get-ray": ("minval=-0.5, maxval=0.5", "minval=0.0, maxval=1.0"),
-        "05-practice-camera": ("vfov=35.0", "vfov=0.6"),
-        "06-defocus-blur": ("pixel_sample - ray_origin", "pixel_sample - camera.center"),
-    }
-    in_notebook = {}
-    for exercise, (old, new) in mixed.items():
-        nb = edited(nbformat.read(solutions[exercise], as_version=4), old, new)
-        path = write(folder, f"{exercise}-mistake.ipynb", nb)
-        in_notebook[path.name] = check_cell_scores(execute(path, tmp_path))
+    old, new = MISTAKES[exercise]
+    nb = edited(nbformat.read(solutions[exercise], as_version=4), old, new)
+    path = write(folder, f"{exercise}-mistake.ipynb", nb)
+    in_notebook = check_cell_scores(execute(path, tmp_path))
     subs, _, _ = grade(tmp_path, folder, "--timeout", "120")
-    for name, scores in in_notebook.items():
-        graded = {q["question"]: (q["points"], q["max_points"]) for q in subs[name]["questions"]}
-        assert graded == scores, name
-        assert subs[name]["score"] < subs[name]["max_score"]
-        assert any(q["hints"] for q in subs[name]["questions"]), name
+    graded = {q["question"]: (q["points"], q["max_points"]) for q in subs[path.name]["questions"]}
+    assert graded == in_notebook
+    assert subs[path.name]["score"] < subs[path.name]["max_score"]
+    assert any(q["hints"] for q in subs[path.name]["questions"])

@@ -101,10 +101,10 @@ def test_lane_count_does_not_change_the_samples(key):
 
 
 def test_jit_and_no_jit_agree(key):
-    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=6)
-    fast = np.asarray(rt.render(None, scene, key, 2, 4, lanes=32))
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=4)  # op by op is slow
+    fast = np.asarray(rt.render(None, scene, key, 2, 3, lanes=16))
     with jax.disable_jit():
-        slow = np.asarray(rt.render(None, scene, key, 2, 4, lanes=32))
+        slow = np.asarray(rt.render(None, scene, key, 2, 3, lanes=16))
     np.testing.assert_allclose(fast, slow, atol=1e-5)
 
 
