@@ -187,8 +187,11 @@ def test_one_pixel_image_and_one_sample_per_pixel():
 # --- float32 against float64 -----------------------------------------------------------------------
 
 
-# lesson_camera is tested in test_render.py (test_float32_and_float64_agree_within_noise).
-@pytest.mark.parametrize("name", [n for n in stress.BOOK_SCENES if n != "lesson_camera"])
+# lesson_camera is tested in test_render.py (test_float32_and_float64_agree_within_noise); the
+# cover (48 s here, most of it compiling its float64 kernel) in `raytrace stress`, with the rest.
+@pytest.mark.parametrize(
+    "name", [n for n in stress.BOOK_SCENES if n not in ("lesson_camera", "final_cover")]
+)
 def test_book_scene_float32_agrees_with_float64(name):
     assert_passed(stress.book_scene_f32_f64(name, QUICK))
 
