@@ -3,8 +3,6 @@
 import importlib
 import json
 import math
-import subprocess
-import sys
 
 import chex
 import jax
@@ -240,19 +238,8 @@ def test_bad_precision_is_rejected(key):
         rt.render(None, rt.builtin_scene("white_furnace"), key, 1, 1, precision="float16")
 
 
-def test_memory_is_bounded_for_a_full_hd_image(tmp_path):
-    # The state is the lanes in flight plus the image: 1080p stays far below 4 GB.
-    code = (
-        "import jax, raytrace as rt\n"
-        "s = rt.builtin_scene('lesson_camera').with_camera(image_width=1920)\n"
-        "img = rt.render(None, s, jax.random.key(0), 1, 2)\n"
-        "assert img.shape == (1080, 1920, 3)\n"
-        # VmHWM is this process's own peak (ru_maxrss can inherit the parent's over exec).
-        "print([l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')][0])\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    peak_kib = int(out.stdout.split()[-1])
-    assert peak_kib < 2.5 * 1024 * 1024, f"peak RSS {peak_kib / 1024:.0f} MiB (limit 4 GB)"
+# Memory for a very large image (1080p: the peak above a 1x1 render within 160 bytes a pixel, in
+# a fresh process) is `raytrace stress`'s "large image" case; tests/test_stress.py tests the case.
 
 
 # --- the book's model, statistically ------------------------------------------------------
