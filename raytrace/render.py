@@ -360,7 +360,7 @@ def render_prepared(
         keys = key[None]
     impl = str(jax.random.key_impl(keys))
     key = jax.random.key_data(keys)
-    slots = refill_slots(lanes) if _slots is None else _slot_sizes(lanes, _slots)
+    slots = None if _slots is None else tuple(_slots)  # _kernels turns it into slot sizes
     start, advance, shard = _kernels(n_shards, int(lanes), impl, slots)
     # Compile ahead of time, so the figures separate compiling from tracing (both are cached:
     # a second render of the same shapes compiles nothing).
