@@ -291,31 +291,9 @@ def nearest(
     return best_t, jnp.where(best_t < jnp.inf, best_i, 0).astype(jnp.int32)
 
 
-def _one_level(clusters, box_ray, visit, best_t, best_i, t_max):
-    """Every box's entry at once, then box after box in (entry, cluster) order, until the next
-    box starts beyond the nearest hit."""
-    entry = box_entry(clusters.lo, clusters.hi, box_ray, jnp.minimum(best_t, t_max))
-    n_clusters = entry.shape[0]
-    ids = jnp.arange(n_clusters, dtype=jnp.int32)
-
-    def successor(e, c):
-        later = (entry > e) | ((entry == e) & (ids > c))
-        e_next = jnp.min(jnp.where(later, entry, jnp.inf))
-        c_next = jnp.min(jnp.where(later & (entry == e_next), ids, n_clusters))
-        return e_next, c_next
-
-    def more(state):
-        e, _, best_t, _ = state
-        return (e < jnp.inf) & (e <= best_t)
-
-    def visit_next(state):
-        e, c, best_t, best_i = state
-        best_t, best_i = visit(c, best_t, best_i)
-        return (*successor(e, c), best_t, best_i)
-
-    start = successor(jnp.asarray(-jnp.inf, entry.dtype), jnp.int32(-1))
-    _, _, best_t, best_i = jax.lax.while_loop(more, visit_next, (*start, best_t, best_i))
-    return best_t, best_i
+def _ahead(e, best_t):
+    """Whether a box entered at ``e`` may still hold a hit nearer than ``best_t``."""
+    return (e < jnp.inf) & (e <= best_t)
 
 
 def _successor(entry, ids, e, c):
@@ -325,6 +303,26 @@ def _successor(entry, ids, e, c):
     e_next = jnp.min(jnp.where(later, entry, jnp.inf))
     c_next = jnp.min(jnp.where(later & (entry == e_next), ids, ids.shape[0]))
     return e_next, c_next
+
+
+def _one_level(clusters, box_ray, visit, best_t, best_i, t_max):
+    """Every box's entry at once, then box after box in (entry, cluster) order, until the next
+    box starts beyond the nearest hit."""
+    entry = box_entry(clusters.lo, clusters.hi, box_ray, jnp.minimum(best_t, t_max))
+    ids = jnp.arange(entry.shape[0], dtype=jnp.int32)
+
+    def more(state):
+        e, _, best_t, _ = state
+        return _ahead(e, best_t)
+
+    def visit_next(state):
+        e, c, best_t, best_i = state
+        best_t, best_i = visit(c, best_t, best_i)
+        return (*_successor(entry, ids, e, c), best_t, best_i)
+
+    start = _successor(entry, ids, jnp.asarray(-jnp.inf, entry.dtype), jnp.int32(-1))
+    _, _, best_t, best_i = jax.lax.while_loop(more, visit_next, (*start, best_t, best_i))
+    return best_t, best_i
 
 
 def _two_levels(clusters, box_ray, visit, best_t, best_i, t_max):
@@ -337,12 +335,9 @@ def _two_levels(clusters, box_ray, visit, best_t, best_i, t_max):
     group_ids = jnp.arange(n_groups, dtype=jnp.int32)
     slots = jnp.arange(s, dtype=jnp.int32)
 
-    def ahead(e, best_t):
-        return (e < jnp.inf) & (e <= best_t)
-
     def more(state):
         e_next, _, _, entry, best_t, _ = state
-        return ahead(jnp.min(entry), best_t) | ahead(e_next, best_t)
+        return _ahead(jnp.min(entry), best_t) | _ahead(e_next, best_t)
 
     def enter(g, best_t):
         """Where the ray enters each cluster of group ``g``: ``[S]``."""
@@ -352,7 +347,7 @@ def _two_levels(clusters, box_ray, visit, best_t, best_i, t_max):
     def step(state):
         e_next, g_next, g, entry, best_t, best_i = state
         # Move on to the next group, unless a cluster of this one may still hold the hit.
-        stay = ahead(jnp.min(entry), best_t)
+        stay = _ahead(jnp.min(entry), best_t)
         entry = jnp.where(stay, entry, enter(g_next, best_t))
         g = jnp.where(stay, g, g_next)
         after = _successor(groups, group_ids, e_next, g_next)
