@@ -289,6 +289,7 @@ def test_gradescope_results_follow_their_spec_with_hidden_checks_after_publishin
         assert set(test) == {"name", "score", "max_score", "output", "visibility"}
     hidden = [t for t in results["tests"] if "hidden" in t["name"]]
     assert hidden and all(t["visibility"] == "after_published" for t in hidden)
+    assert all("on an input of this run:" in t["output"] for t in hidden)  # what they saw
     assert "u and w are orthonormal" in results["output"]
 
 

@@ -169,12 +169,16 @@ def feedback(result: dict) -> str:
             f"{hidden['passed']} of {hidden['total']} passed "
             f"({hidden['points']}/{hidden['max_points']})"
         )
-        for symptom in hidden.get("symptoms", ()):
-            lines.append(f"         on an input of this run: {symptom}")
+        lines += [f"         {line}" for line in hidden_symptoms(hidden)]
     lines += [f"  Hint: {hint}" for hint in result["hints"]]
     if result["points"] == result["max_points"]:
         lines.append("  All checks pass.")
     return "\n".join(lines)
+
+
+def hidden_symptoms(hidden: dict) -> list[str]:
+    """What the failed hidden checks of ``to_dict()["hidden_checks"]`` saw, a line each."""
+    return [f"on an input of this run: {symptom}" for symptom in hidden.get("symptoms", ())]
 
 
 def short(message: str, limit: int = MESSAGE_LIMIT) -> str:

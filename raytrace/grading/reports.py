@@ -20,7 +20,7 @@ import threading
 from pathlib import Path
 
 from ..files import write_atomic
-from .core import feedback
+from .core import feedback, hidden_symptoms
 from .grader import Submission, resume_key
 from .registry import EXERCISES
 from .submissions import file_names
@@ -120,8 +120,7 @@ def gradescope_results(sub: Submission) -> dict:
                 "score": hidden["points"],
                 "max_score": hidden["max_points"],
                 "output": "\n".join(
-                    [f"{hidden['passed']} of {hidden['total']} passed"]
-                    + [f"on an input of this run: {m}" for m in hidden.get("symptoms", ())]
+                    [f"{hidden['passed']} of {hidden['total']} passed", *hidden_symptoms(hidden)]
                 ),
                 "visibility": "after_published",
             })  # fmt: skip
