@@ -13,6 +13,7 @@ import os
 import re
 import shutil
 from pathlib import Path
+from unittest import mock
 
 import pytest
 
@@ -40,15 +41,8 @@ def namespace(exercise: str, edits=()) -> dict:
     ns: dict = {}
     # As the grader's kernel runs it: cells that only show things (exercise 5's live viewer)
     # are skipped.
-    before = os.environ.get(GRADING_ENV)
-    os.environ[GRADING_ENV] = "1"
-    try:
+    with mock.patch.dict(os.environ, {GRADING_ENV: "1"}):
         exec(compile(code, f"<{exercise} solution>", "exec"), ns)  # noqa: S102 - the solution
-    finally:
-        if before is None:
-            os.environ.pop(GRADING_ENV)
-        else:
-            os.environ[GRADING_ENV] = before
     return ns
 
 
