@@ -734,8 +734,14 @@ def _grade(args: argparse.Namespace) -> int:
         exercise=exercise, timeout=timeout, submission_seconds=budget,
         limits=sandbox.Limits(memory_mb=int(memory)),
     )  # fmt: skip
-    if args.gradescope:  # the platform's container is the sandbox
+    if args.no_sandbox:
         options.sandbox = None
+    else:
+        kind, why = sandbox.available()
+        if kind is None:
+            raise UsageError(f"no sandbox for the submissions: {why}; --no-sandbox grades without")
+        options.sandbox = kind
+    if args.gradescope:  # one submission, in Gradescope's container
         source = Path(args.submissions[0]) if args.submissions else Path("/autograder/submission")
         out = Path(args.out if args.out != "grades" else "/autograder/results")
         sub = batch.grade_gradescope(source, out / "results.json", options)
@@ -758,13 +764,6 @@ def _grade(args: argparse.Namespace) -> int:
             submissions.read_roster(roster)
         except (OSError, submissions.RosterError) as err:
             raise UsageError(f"--roster: {err}") from None
-    if args.no_sandbox:
-        options.sandbox = None
-    else:
-        kind, why = sandbox.available()
-        if kind is None:
-            raise UsageError(f"no sandbox for the submissions: {why}; --no-sandbox grades without")
-        options.sandbox = kind
     if not submissions.find(args.submissions):
         raise UsageError(f"no notebooks (*.ipynb) in {', '.join(args.submissions)}")
 

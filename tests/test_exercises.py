@@ -761,11 +761,12 @@ def test_raytrace_exercises_rebuilds_and_check_names_what_is_stale(tmp_path, cap
     ],
 )
 def test_the_grader_tells_the_exercise_from_metadata_or_file_name(name, metadata, expected):
-    from raytrace.grading.submissions import Entry, exercise_of
+    from raytrace.grading.submissions import Entry, exercise_of, parse
 
     entry = Entry(Path(name), name)
-    assert exercise_of({"cells": [], "metadata": metadata}, entry, None)[0] == expected
-    assert exercise_of({"cells": [], "metadata": metadata}, entry, "01-camera-basis")[0] == (
+    nb = parse(json.dumps({"cells": [], "metadata": metadata}).encode())
+    assert exercise_of(nb, entry, None)[0] == expected
+    assert exercise_of(nb, entry, "01-camera-basis")[0] == (
         "01-camera-basis"
     )  # the instructor's word wins
 

@@ -20,7 +20,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import raytrace as rt
-from raytrace.grading import grader, plain, registry, reports, run_question, submissions
+from raytrace.grading import grader, registry, reports, run_question, submissions
+from raytrace.grading.kernel import plain
 
 ROOT = Path(__file__).resolve().parents[1]
 HOSTILE = [sys.executable, str(Path(__file__).with_name("hostile_worker.py"))]
@@ -105,16 +106,20 @@ def test_links_fifos_devices_and_non_notebooks_are_refused_without_reading_them(
         assert "private notes" not in reports.feedback_text(sub)
 
 
+def parsed(nb: dict) -> submissions.Notebook:
+    return submissions.parse(json.dumps(nb).encode())
+
+
 def test_the_instructor_s_exercise_wins_and_a_mismatch_is_noted(tmp_path):
     nb = json.loads(student_notebook("01-camera-basis"))
     entry = submissions.Entry(tmp_path / "01-camera-basis.ipynb", "01-camera-basis.ipynb")
-    exercise, notes = submissions.exercise_of(nb, entry, "06-defocus-blur")
+    exercise, notes = submissions.exercise_of(parsed(nb), entry, "06-defocus-blur")
     assert exercise == "06-defocus-blur" and "metadata says 01-camera-basis" in notes[0]
     nb["metadata"]["raytrace"]["exercise"] = []  # not a name: ignored, not a crash
-    assert submissions.exercise_of(nb, entry, None) == ("01-camera-basis", [])
-    nb["metadata"] = "nonsense"
+    assert submissions.exercise_of(parsed(nb), entry, None) == ("01-camera-basis", [])
+    del nb["metadata"]["raytrace"]
     entry = submissions.Entry(tmp_path / "hw.ipynb", "hw.ipynb")
-    assert submissions.exercise_of(nb, entry, None) == (None, [])
+    assert submissions.exercise_of(parsed(nb), entry, None) == (None, [])
 
 
 def test_same_named_submissions_get_distinct_ids_and_feedback_files(tmp_path):
@@ -333,10 +338,17 @@ def test_written_answers_are_collected_from_the_file_itself(tmp_path):
     cell.metadata = {"raytrace": {"answer": "why-v-is-unit"}}
     forged = nbformat.v4.new_markdown_cell("x")
     forged.metadata = {"raytrace": {"answer": ["not", "an", "id"]}}
-    nb.cells = [cell, forged]
-    from raytrace.grading.notebooks import written_answers
+    invented = nbformat.v4.new_markdown_cell("**Your answer:** " + "y" * 20_000)
+    invented.metadata = {"raytrace": {"answer": "an-id-no-exercise-asks-for"}}
+    nb.cells = [cell, forged, invented]
+    from raytrace.grading.notebooks import ANSWER_LIMIT, written_answers
 
-    assert written_answers(nb) == {"why-v-is-unit": "because"}
+    cells = parsed(nb).answer_cells
+    assert written_answers(cells, ("why-v-is-unit",)) == {"why-v-is-unit": "because"}
+    assert written_answers(cells, ("why-v-is-unit", "other")) == {"why-v-is-unit": "because",
+                                                                  "other": ""}  # fmt: skip
+    long = written_answers(cells, ("an-id-no-exercise-asks-for",))["an-id-no-exercise-asks-for"]
+    assert len(long) < ANSWER_LIMIT + 100 and "cut" in long
 
 
 def test_gradescope_mode_grades_the_one_submission_and_writes_results_json(tmp_path):

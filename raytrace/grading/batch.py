@@ -11,7 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import grader, reports, submissions
+from . import grader, reports, sandbox, submissions
+from .kernel.limits import not_dumpable
 
 
 def versions() -> dict:
@@ -41,6 +42,7 @@ def grade_folder(
     csv_path: Path | None = None,
     progress=None,
 ) -> tuple[list[grader.Submission], dict]:
+    not_dumpable()  # no submission's process may read this one's memory or pipes
     entries = submissions.find(paths)
     rows = submissions.read_roster(roster) if roster else None
     students = []
@@ -50,8 +52,8 @@ def grade_folder(
     recorder = reports.Recorder(out_dir, students, gradescope=gradescope)
     done = recorder.load() if resume else None
 
-    def on_result(count, total, sub):
-        recorder.add(sub)
+    def on_result(index, count, total, sub):
+        recorder.add(index, sub)
         if progress:
             progress(count, total, sub)
 
@@ -71,24 +73,29 @@ def grade_gradescope(
     results: Path = Path("/autograder/results/results.json"),
     options: grader.Options | None = None,
 ) -> grader.Submission:
-    """Gradescope's container is the sandbox: grade the one notebook handed in and write its
-    ``results.json``. When the grader itself fails (status ``error``) no results are written, so
-    Gradescope shows an autograder failure to the instructor instead of a zero."""
+    """Grade the one notebook handed in to Gradescope and write its ``results.json``, with the
+    same sandbox as a batch where the container allows one (else, as root, a user of its own:
+    ``sandbox.py``). A result the submission earned, a zero included (nothing gradable handed
+    in, a notebook that breaks), is written; when the grader itself fails (status ``error``)
+    no results are written, so Gradescope shows an autograder failure to the instructor
+    instead of a zero. Every process of the submission is gone before anything is written."""
     import json
 
     from ..files import write_atomic
 
-    options = options or grader.Options(sandbox=None)
+    not_dumpable()
+    options = options or grader.Options(sandbox=sandbox.available()[0])
+    results.parent.mkdir(parents=True, exist_ok=True)
+    results.unlink(missing_ok=True)  # no file there unless this run writes it
     entries = submissions.find([submission_dir])
     if len(entries) != 1:
         sub = grader.Submission(
-            name=str(submission_dir), student="submission", exercise=options.exercise,
-            status="refused", score=0, max_score=0, questions=[],
+            name=submission_dir.name, student="submission", exercise=options.exercise,
+            status="refused", score=0, max_score=grader._max(options.exercise), questions=[],
             notes=[f"expected one notebook (.ipynb) in the submission, found {len(entries)}"],
         )  # fmt: skip
     else:
         sub = grader.grade_one(entries[0], "submission", options)
     if sub.status != "error":
-        results.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(results, json.dumps(reports.gradescope_results(sub), indent=1).encode())
     return sub

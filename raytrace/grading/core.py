@@ -67,8 +67,12 @@ class Question:
     # question's function calls it), and the earlier questions' functions this one calls.
     reference: Callable | None = None
     helpers: tuple[str, ...] = ()
-    # Library functions ("raytrace.camera.initialize") this question's function may call: the
-    # rest of the library's answers are tripwires while it runs.
+    # The library's own answers to this question ("raytrace.camera.camera_basis"): while the
+    # grader runs the exercise they are held back (the student's kernel sees stand-ins that
+    # raise; see ``registry.held_back``), and in a student's own check cell they are tripwires.
+    holds_back: tuple[str, ...] = ()
+    # Library modules or functions this question's function may call although the grader's
+    # view would hold them back (they are kept whole for its exercise).
     allowed: tuple[str, ...] = ()
 
     @property
@@ -148,11 +152,15 @@ class QuestionResult:
         return self.feedback()
 
 
-def feedback(result: dict) -> str:
+def feedback(result: dict, *, hidden: bool = True) -> str:
     """The feedback text of one question from its :meth:`QuestionResult.to_dict` (the check cell
-    and the grader's per-student files both print this)."""
-    head = f"{result['title']} ({result['question']}): {result['points']} / {result['max_points']}"
-    lines = [f"{head} points"]
+    and the grader's per-student files both print this). ``hidden=False`` leaves the hidden
+    checks out altogether (Gradescope shows them only once grades are published)."""
+    points, best = result["points"], result["max_points"]
+    if not hidden:  # what the visible checks alone scored
+        points = sum(c["points"] for c in result["checks"])
+        best = sum(c["max_points"] for c in result["checks"])
+    lines = [f"{result['title']} ({result['question']}): {points} / {best} points"]
     if result["note"]:
         lines.append(f"  {result['note']}")
     for c in result["checks"]:
@@ -162,17 +170,18 @@ def feedback(result: dict) -> str:
         )
         if c["message"] and not passed:
             lines.append(f"         {c['message']}")
-    hidden = result["hidden_checks"]
-    if hidden["total"]:
+    checks = result["hidden_checks"]
+    if checks["total"] and hidden:
         lines.append(
-            f"  [{'PASS' if hidden['passed'] == hidden['total'] else 'FAIL'}] hidden checks: "
-            f"{hidden['passed']} of {hidden['total']} passed "
-            f"({hidden['points']}/{hidden['max_points']})"
+            f"  [{'PASS' if checks['passed'] == checks['total'] else 'FAIL'}] hidden checks: "
+            f"{checks['passed']} of {checks['total']} passed "
+            f"({checks['points']}/{checks['max_points']})"
         )
-        lines += [f"         {line}" for line in hidden_symptoms(hidden)]
-    lines += [f"  Hint: {hint}" for hint in result["hints"]]
-    if result["points"] == result["max_points"]:
-        lines.append("  All checks pass.")
+        lines += [f"         {line}" for line in hidden_symptoms(checks)]
+    if hidden or points < best:  # a hint a hidden check alone set off waits for publishing
+        lines += [f"  Hint: {hint}" for hint in result["hints"]]
+    if points == best:
+        lines.append("  All checks pass." if hidden else "  All visible checks pass.")
     return "\n".join(lines)
 
 
@@ -275,7 +284,7 @@ def run_question(
     if answer is None or (not callable(answer)):
         return _not_run(question, _missing_note(question, answer))
     if not isinstance(answer, Answer):
-        answer = local(answer, question.name)
+        answer = local(answer, question.name, question.exercise)
     answer = answer.with_helpers(question.helpers, question.allowed)
     memo_token, seed_token = _memo.set({}), _seed.set(seed)
     try:

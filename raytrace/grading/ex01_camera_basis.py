@@ -167,6 +167,9 @@ def u_not_normalised(fn):
     )
 
 
+# The written answers this exercise asks for (its source's "# %% [answer] ID" cells).
+ANSWERS = ("why-v-is-unit",)
+
 QUESTIONS = (
     Question(
         EXERCISE,
@@ -223,5 +226,6 @@ QUESTIONS = (
                 u_not_normalised,
             ),
         ),
+        holds_back=("raytrace.camera.camera_basis", "raytrace.camera.initialize"),
     ),
 )

@@ -182,6 +182,7 @@ QUESTIONS = (
                 height_not_clamped,
             ),
         ),
+        holds_back=("raytrace.validate.image_height_for",),
     ),
     Question(
         EXERCISE,
@@ -228,6 +229,7 @@ QUESTIONS = (
                 requested_ratio,
             ),
         ),
+        holds_back=("raytrace.camera.initialize",),
     ),
 )
 

@@ -230,6 +230,7 @@ QUESTIONS = (
                 sizes_swapped,
             ),
         ),
+        holds_back=("raytrace.camera.initialize",),
     ),
     Question(
         EXERCISE,
@@ -274,5 +275,6 @@ QUESTIONS = (
                 upper_left_not_centred,
             ),
         ),
+        holds_back=("raytrace.camera.initialize",),
     ),
 )

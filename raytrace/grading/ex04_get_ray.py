@@ -451,6 +451,7 @@ QUESTIONS = (
                 ignores_key,
             ),
         ),
+        holds_back=("raytrace.sampling.pixel_jitter", "raytrace.camera.get_ray"),
     ),
     Question(
         EXERCISE,
@@ -466,6 +467,7 @@ QUESTIONS = (
             Check("another camera and pixel", 1, check_ray_other_camera, hidden=True),
         ),
         RAY_MISTAKES,
+        holds_back=("raytrace.camera.get_ray",),
     ),
     Question(
         EXERCISE,
@@ -500,6 +502,7 @@ QUESTIONS = (
                 image_axes,
             ),
         ),
+        holds_back=("raytrace.camera.get_ray",),
     ),
 )
 

@@ -256,6 +256,9 @@ def _valid(ground: bool = True):
     return Check(name, 1, lambda fn: check_valid(fn, ground=False))  # the ground has its check
 
 
+# The written answers this exercise asks for (its source's "# %% [answer] ID" cells).
+ANSWERS = ("why-glass-ball-changes-sides",)
+
 QUESTIONS = (
     Question(
         EXERCISE,

@@ -338,6 +338,7 @@ QUESTIONS = (
                 disk_no_focus,
             ),
         ),
+        holds_back=("raytrace.camera.initialize",),
     ),
     Question(
         EXERCISE,
@@ -387,5 +388,6 @@ QUESTIONS = (
                 lens_follows_jitter,
             ),
         ),
+        holds_back=("raytrace.camera.get_ray",),
     ),
 )

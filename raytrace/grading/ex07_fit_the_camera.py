@@ -243,6 +243,9 @@ def steps_ignored(fn):
 
 
 FIT_LESSON = f"fits the lesson's vfov from {START_VFOV:g} degrees, within {VFOV_TOLERANCE} degrees"
+# The written answers this exercise asks for (its source's "# %% [answer] ID" cells).
+ANSWERS = ("why-silhouettes",)
+
 QUESTIONS = (
     Question(
         EXERCISE,
@@ -270,6 +273,7 @@ QUESTIONS = (
             ),
         ),
         reference=reference_loss,
+        holds_back=("raytrace.fitting.mse",),
     ),
     Question(
         EXERCISE,
@@ -295,6 +299,7 @@ QUESTIONS = (
             ),
         ),
         reference=reference_step,
+        holds_back=("raytrace.fitting.adam_step",),
     ),
     Question(
         EXERCISE,
@@ -321,5 +326,6 @@ QUESTIONS = (
             ),
         ),
         helpers=("image_loss", "descent_step"),
+        holds_back=("raytrace.fitting.fit",),
     ),
 )

@@ -28,15 +28,17 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from . import answer, plain, sandbox, submissions
+from . import answer, sandbox, sanitize, submissions, view
 from .core import run_question, short
+from .kernel import plain
+from .kernel.limits import Limits
+from .kernel.worker import GRACE_SECONDS, REPLY_LIMIT, WALL_FACTOR
 from .notebooks import written_answers
+from .registry import ANSWERS
 from .registry import exercise as exercise_questions
-from .worker import WALL_FACTOR
 
 TRIES = 3  # a submission whose sandbox or kernel fails to start is tried this many times
 STARTUP_SECONDS = 180.0  # for the sandbox and kernel to come up, before any student code runs
-LINE_LIMIT = 80 * 2**20  # the longest line a worker may send
 
 
 class GraderFailure(Exception):
@@ -51,8 +53,8 @@ class GraderFailure(Exception):
 class Options:
     exercise: str | None = None
     timeout: float = 60.0  # per cell and per call
-    limits: sandbox.Limits = dataclasses.field(default_factory=sandbox.Limits)
-    sandbox: str | None = "bwrap"  # "bwrap", "unshare", or None (--no-sandbox)
+    limits: Limits = dataclasses.field(default_factory=Limits)
+    sandbox: str | None = "bwrap"  # "bwrap", "unshare", "uid", or None (--no-sandbox)
     submission_seconds: float = 900.0  # the most one submission may take, all in
     worker: list[str] | None = None  # the worker's command (tests swap in a hostile one)
 
@@ -86,51 +88,82 @@ class Submission:
         fields = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in data.items() if k in fields})
 
+    def cleaned(self) -> Submission:
+        """The same result with every string made harmless to a report's reader
+        (``sanitize.py``): a file name, a message or an answer the student wrote included."""
+        return Submission(**sanitize.cleaned(dataclasses.asdict(self), lines_in=("answers",)))
+
 
 # --- the grader's side of the conversation --------------------------------------------------------
 
+LINE_LIMIT = REPLY_LIMIT + 2**20  # the longest line a worker may send: a reply, and its envelope
+CHANNEL_LIMIT = 128 * 2**20  # all a submission's worker may send, together
+QUEUED = 8  # lines read ahead of the grader: a worker that floods waits on its full pipe
+
 
 class Session:
-    """One submission's sandboxed worker: start it, read its lines, ask it to run functions."""
+    """One submission's sandboxed worker: start it, read its lines, ask it to run functions.
 
-    def __init__(self, notebook: Path, scratch: Path, options: Options):
-        self.options = options
+    What the worker sends is read within a byte budget, checked before it is decoded: a line
+    longer than a reply can be, more bytes than a submission can honestly send, or anything that
+    is not one JSON object a line tears the channel, and the submission ends at once with a
+    note (only code inside the sandbox can write there). The grader holds at most ``QUEUED``
+    lines at a time, whatever the kernel writes.
+    """
+
+    def __init__(self, box: sandbox.Sandbox, options: Options):
+        self.options, self.box = options, box
         self.deadline = time.monotonic() + options.submission_seconds
-        inner_notebook = "/grader/submission.ipynb" if options.sandbox else str(notebook)
-        folder = "/tmp/raytrace" if options.sandbox else str(scratch / "inside")
-        argv = options.worker or [sys.executable, "-m", "raytrace.grading.worker"]
-        argv = [*argv, inner_notebook, folder, "--timeout", str(options.timeout),
-                *sandbox.limit_arguments(options.limits)]  # fmt: skip
-        self.log_path = scratch / "worker.log"
+        self.log_path = box.scratch / "worker.log"
         self.log = open(self.log_path, "wb")  # noqa: SIM115 - open for the sandbox's life
-        self.proc = subprocess.Popen(
-            sandbox.command(argv, notebook, options.sandbox),
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, cwd=scratch,
-            start_new_session=True,
-        )  # fmt: skip
-        self.watchdog = sandbox.Watchdog(self.proc, options.limits)
+        self.proc = box.popen(box.worker_argv(options.timeout, options.worker),
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log)  # fmt: skip
+        self.watchdog = sandbox.Watchdog(self.proc, box)
         self.watchdog.start()
-        self.lines: queue.Queue = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
+        self.lines: queue.Queue = queue.Queue(maxsize=QUEUED)
+        self.ended = threading.Event()
+        self.received = 0  # bytes read from the worker
         self.next_id = 0
         self.lost: str | None = None  # why the worker stopped answering
         self.closed = False
+        threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self):
         try:
-            while True:
-                line = self.proc.stdout.readline(LINE_LIMIT)
+            while not self.closed:
+                line = self.proc.stdout.readline(LINE_LIMIT + 1)
                 if not line:
                     break
-                if not line.endswith(b"\n"):
-                    self.lines.put(("overflow", None))
+                self.received += len(line)
+                if len(line) > LINE_LIMIT or not line.endswith(b"\n"):
+                    self._tear(f"a line of over {LINE_LIMIT >> 20} MB")
+                    break
+                if self.received > CHANNEL_LIMIT:
+                    self._tear(f"over {CHANNEL_LIMIT >> 20} MB in all")
                     break
                 try:
-                    self.lines.put(("line", json.loads(line)))
-                except ValueError:
-                    continue
+                    message = json.loads(line)
+                except (ValueError, RecursionError):
+                    message = None
+                if not isinstance(message, dict):
+                    self._tear("a line that is not the worker's")
+                    break
+                while not self.closed:
+                    try:
+                        self.lines.put(("line", message), timeout=0.5)
+                        break
+                    except queue.Full:
+                        continue
+        except (OSError, ValueError):
+            pass
         finally:
-            self.lines.put(("eof", None))
+            self.ended.set()
+
+    def _tear(self, what: str) -> None:
+        self.lost = self.lost or (
+            f"the notebook's kernel wrote into the grader's channel ({what}): the submission "
+            "was stopped there"
+        )
 
     def receive(self, seconds: float, want: Callable[[dict], bool]) -> dict | None:
         """The next message ``want`` accepts within ``seconds``; None when the worker went quiet
@@ -145,14 +178,23 @@ class Session:
                 )  # fmt: skip
                 return None
             try:
-                kind, message = self.lines.get(timeout=left)
+                _, message = self.lines.get(timeout=min(left, 0.25))
             except queue.Empty:
+                if self.ended.is_set() and self.lines.empty():
+                    self.lost = self.lost or "the notebook's kernel stopped answering"
+                    return None
                 continue
-            if kind != "line":
-                self.lost = self.lost or "the notebook's kernel stopped answering"
-                return None
-            if isinstance(message, dict) and want(message):
+            if want(message):
                 return message
+
+    def _send(self, message: dict) -> bool:
+        try:
+            self.proc.stdin.write((json.dumps(message) + "\n").encode())
+            self.proc.stdin.flush()
+            return True
+        except (OSError, ValueError):
+            self.lost = self.lost or "the notebook's kernel stopped answering"
+            return False
 
     def request(self, name: str, op: str, args: tuple, axes, limit: int, helpers=(),
                 allowed=()) -> dict:  # fmt: skip
@@ -163,17 +205,24 @@ class Session:
         seconds = self.options.timeout
         message = {"id": ident, "op": op, "name": name, "args": plain.encode(args),
                    "axes": axes, "limit": limit, "seconds": seconds,
-                   "helpers": list(helpers), "allowed": list(allowed)}  # fmt: skip
-        try:
-            self.proc.stdin.write((json.dumps(message) + "\n").encode())
-            self.proc.stdin.flush()
-        except OSError:
-            self.lost = "the notebook's kernel stopped answering"
+                   "helpers": list(helpers)}  # fmt: skip
+        if not self._send(message):
             return {"error": {"type": "TimedOut", "message": self.lost}}
         got = self.receive(seconds * WALL_FACTOR + 30, lambda m: m.get("id") == ident)
         if got is None:
             return {"error": {"type": "TimedOut", "message": self.lost}}
         return got.get("reply")
+
+    def install(self, spec: dict) -> bool:
+        """Send a helper (a correct version of a question already scored) into the kernel."""
+        if self.lost:
+            return False
+        self.next_id += 1
+        ident = self.next_id
+        if not self._send({"id": ident, "op": "helper", **spec}):
+            return False
+        got = self.receive(60 * WALL_FACTOR + 30, lambda m: m.get("id") == ident)
+        return got is not None and got.get("reply") == {"value": {"py": None}}
 
     def answer(self, name: str) -> answer.Answer:
         def runner(op, args, axes, limit, helpers=(), allowed=()):
@@ -184,9 +233,8 @@ class Session:
     def close(self) -> list[str]:
         if self.closed:
             return self.watchdog.events
-        self.closed = True
+        self._send({"op": "bye"})
         try:
-            self.proc.stdin.write(b'{"op": "bye"}\n')
             self.proc.stdin.close()
         except (OSError, ValueError):
             pass
@@ -194,7 +242,8 @@ class Session:
             self.proc.wait(timeout=5)
         except subprocess.TimeoutExpired:
             pass
-        sandbox.kill_tree(self.proc)
+        self.closed = True
+        self.box.kill(self.proc)
         self.watchdog.stop()
         self.log.close()
         return self.watchdog.events
@@ -221,31 +270,43 @@ def _cells_report(message: dict) -> tuple[list[dict], list[str]]:
     return errors[:50], notes[:20]
 
 
-def _run(data: bytes, exercise: str, options: Options):
-    """``(questions, cell_errors, kernel_events, notes)`` for one notebook; :class:`GraderFailure`
-    when the sandbox or kernel did not come up."""
+def _run(notebook: bytes, cells: int, exercise: str, options: Options, slot: int = 0):
+    """``(questions, cell_errors, kernel_events, notes)`` for one clean notebook of ``cells``
+    code cells; :class:`GraderFailure` when the sandbox or kernel did not come up."""
     scratch = Path(tempfile.mkdtemp(prefix="raytrace-grade-"))
     try:
-        notebook = scratch / "submission.ipynb"
-        notebook.write_bytes(data)
-        notebook.chmod(0o644)
-        session = Session(notebook, scratch, options)
+        path = scratch / "submission.ipynb"
+        path.write_bytes(notebook)
+        path.chmod(0o644)
+        box = sandbox.Sandbox(options.sandbox, view.build(exercise), path, scratch,
+                              options.limits, slot)  # fmt: skip
+        session = Session(box, options)
         try:
             hello = session.receive(STARTUP_SECONDS, lambda m: m.get("event") == "kernel")
             if hello is None:
                 raise GraderFailure("the sandbox or its kernel did not start", session.log_tail())
-            cells = [c for c in json.loads(data).get("cells", []) if c.get("cell_type") == "code"]
-            budget = (len(cells) + 3) * (options.timeout * WALL_FACTOR + 10) + 120
+            budget = (cells + 3) * (options.timeout * WALL_FACTOR + GRACE_SECONDS + 10) + 120
             report = session.receive(budget, lambda m: m.get("event") == "cells")
             cell_errors, kernel_events = _cells_report(report or {})
             notes = []
             if report is None:
                 notes.append(f"the notebook never finished running its cells: {session.lost}")
-            questions = []
+            questions, needed = [], {h for q in exercise_questions(exercise) for h in q.helpers}
+            installed: set[str] = set()
             for q in exercise_questions(exercise):
-                result = run_question(q, session.answer(q.name), seconds_per_check=None,
+                question = q
+                missing = [h for h in q.helpers if h not in installed]
+                if missing and not session.lost:
+                    question = dataclasses.replace(q, helpers=())
+                    notes.append(f"{q.name} was graded with your own {' and '.join(missing)}: "
+                                 "the grader could not put in the correct one")  # fmt: skip
+                result = run_question(question, session.answer(q.name), seconds_per_check=None,
                                       seed=secrets.randbelow(2**31))  # fmt: skip
                 questions.append(result.to_dict())
+                # Only now, with this question scored for good, may its correct version enter
+                # the kernel, for the later questions that call it.
+                if q.name in needed and session.install(answer.helper_spec(q.name)):
+                    installed.add(q.name)
             if session.lost and report is not None:
                 notes.append(session.lost)
         finally:
@@ -263,10 +324,23 @@ def _remove(path: Path) -> None:
         shutil.rmtree(path, ignore_errors=True)
 
 
-def grade_one(entry: submissions.Entry, student: str, options: Options) -> Submission:
-    """One submission, start to end; never raises for anything the submission does."""
+def grade_one(entry: submissions.Entry, student: str, options: Options, slot: int = 0) -> Submission:
+    """One submission, start to end; never raises. What the submission does costs it the points
+    of what it broke; a failure of the grader's own (a sandbox that does not start, a bug) is
+    status ``error``, never a zero."""
     t0 = time.perf_counter()
     base = {"name": entry.name, "student": student, "path": str(entry.path)}
+    try:
+        return _grade_one(entry, options, slot, t0, base).cleaned()
+    except Exception as err:  # noqa: BLE001 - the grader's own failure: reported, not a zero
+        reason = f"the grader failed ({type(err).__name__}: {short(str(err), 200)})"
+        return Submission(**base, exercise=options.exercise, status="error", score=0,
+                          max_score=_max(options.exercise), questions=[],
+                          notes=[f"not graded: {reason}"],
+                          seconds=round(time.perf_counter() - t0, 2)).cleaned()  # fmt: skip
+
+
+def _grade_one(entry, options: Options, slot: int, t0: float, base: dict) -> Submission:
     try:
         data = submissions.read(entry.path)
         nb = submissions.parse(data)
@@ -274,16 +348,21 @@ def grade_one(entry: submissions.Entry, student: str, options: Options) -> Submi
         return Submission(**base, exercise=options.exercise, status="refused", score=0,
                           max_score=_max(options.exercise), questions=[],
                           notes=[f"not graded: {err}"])  # fmt: skip
+    except submissions.GraderError as err:
+        return Submission(**base, exercise=options.exercise, status="error", score=0,
+                          max_score=_max(options.exercise), questions=[],
+                          notes=[f"not graded: {err}"])  # fmt: skip
     exercise, notes = submissions.exercise_of(nb, entry, options.exercise)
-    written = written_answers(nb)
     if exercise is None:
         return Submission(**base, exercise=None, status="error", score=0, max_score=0,
-                          questions=[], answers=written, sha256=submissions.digest(data),
+                          questions=[], sha256=submissions.digest(data),
                           notes=["not graded: cannot tell which exercise this is; pass --exercise"])  # fmt: skip
-    failures = []
+    written = written_answers(nb.answer_cells, ANSWERS.get(exercise, ()))
+    failures, log = [], ""
     for _ in range(TRIES):
         try:
-            questions, cell_errors, kernel_events, run_notes = _run(data, exercise, options)
+            questions, cell_errors, kernel_events, run_notes = _run(
+                nb.clean(), len(nb.code), exercise, options, slot)
             break
         except GraderFailure as err:
             failures.append(str(err))
@@ -316,24 +395,32 @@ def grade_all(
     students: list[str] | None = None,
     jobs: int = 2,
     done: dict[str, Submission] | None = None,
-    on_result: Callable[[int, int, Submission], None] | None = None,
+    on_result: Callable[[int, int, int, Submission], None] | None = None,
 ) -> list[Submission]:
     """Grade every submission, ``jobs`` at a time, in the order given. ``done`` maps a content
     key (see :func:`resume_key`) to a result already graded, which is kept instead of regrading.
-    ``on_result`` is called (in one thread at a time) as each one finishes."""
+    ``on_result(index, done, total, sub)`` is called (in one thread at a time) as each one
+    finishes."""
     students = students or [submissions.student_of(e, None) for e in entries]
     results: dict[int, Submission] = {}
     lock = threading.Lock()
+    slots: queue.Queue = queue.Queue()
+    for slot in range(max(1, jobs)):
+        slots.put(slot)
 
     def work(n: int) -> None:
         entry, student = entries[n], students[n]
         previous = _previous(entry, options, done)
-        sub = previous or grade_one(entry, student, options)
+        slot = slots.get()  # each job its own slot (in uid mode: its own user)
+        try:
+            sub = previous or grade_one(entry, student, options, slot)
+        finally:
+            slots.put(slot)
         sub.name, sub.student, sub.path = entry.name, student, str(entry.path)
         with lock:
             results[n] = sub
             if on_result:
-                on_result(len(results), len(entries), sub)
+                on_result(n, len(results), len(entries), sub)
 
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         for future in [pool.submit(work, n) for n in range(len(entries))]:
@@ -351,7 +438,7 @@ def _previous(entry, options, done) -> Submission | None:
     try:
         data = submissions.read(entry.path)
         exercise, _ = submissions.exercise_of(submissions.parse(data), entry, options.exercise)
-    except submissions.Refused:
+    except (submissions.Refused, submissions.GraderError):
         return None
     sub = done.get(resume_key(submissions.digest(data), exercise))
     return sub if sub is not None and sub.status == "graded" else None

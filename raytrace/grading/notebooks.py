@@ -148,24 +148,34 @@ def notebook(cells, exercise: str, solution: bool, source: str = "<source>"):
     return nb
 
 
-def written_answers(nb) -> dict[str, str]:
-    """``{id: text}`` of the written-answer cells of a notebook (as nbformat reads it): what the
-    student wrote after the prompt, ``""`` where the placeholder is untouched. Collected by the
-    grader from the submitted file itself, so nothing the kernel does can change them."""
-    answers: dict[str, str] = {}
-    for cell in nb.get("cells", []):
-        meta = cell.get("metadata", {}).get("raytrace", {})
-        answer_id = meta.get("answer") if isinstance(meta, dict) else None
-        if not isinstance(answer_id, str) or not ANSWER.match(f"[answer] {answer_id}"):
+ANSWER_LIMIT = 5_000  # characters of one written answer the grader keeps
+
+
+def written_answers(cells, declared) -> dict[str, str]:
+    """``{id: text}`` for each written answer ``declared`` (the exercise's own ids, in order),
+    from ``cells``, the ``(id, text)`` of a submission's written-answer cells: what the student
+    wrote after the prompt, ``""`` where the placeholder is untouched or the cell is gone. Ids
+    the exercise does not ask for are not collected, and an answer is cut at
+    ``ANSWER_LIMIT`` characters. Collected by the grader from the submitted file itself, so
+    nothing the kernel does can change them."""
+    declared = tuple(declared)
+    found: dict[str, str] = {}
+    head = ANSWER_PLACEHOLDER.split("_", 1)[0].strip()  # "**Your answer:**"
+    untouched = ANSWER_PLACEHOLDER.split("**", 2)[2].strip()
+    for answer_id, text in cells:
+        if answer_id not in declared or answer_id in found:
             continue
-        text = cell.get("source", "")
-        text = "".join(text) if isinstance(text, list) else str(text)
-        head = ANSWER_PLACEHOLDER.split("_", 1)[0].strip()  # "**Your answer:**"
         if head in text:
             text = text.split(head, 1)[1]
         text = text.strip()
-        answers[answer_id] = "" if text == ANSWER_PLACEHOLDER.split("**", 2)[2].strip() else text
-    return answers
+        if text == untouched:
+            text = ""
+        if len(text) > ANSWER_LIMIT:
+            size = len(text)
+            text = f"{text[:ANSWER_LIMIT]} [cut: the answer is {size} characters long; the " \
+                   f"first {ANSWER_LIMIT} are kept]"
+        found[answer_id] = text
+    return {answer_id: found.get(answer_id, "") for answer_id in declared}
 
 
 def notebook_text(nb) -> str:

@@ -22,23 +22,30 @@ from pathlib import Path
 from ..files import write_atomic
 from .core import feedback, hidden_symptoms
 from .grader import Submission, resume_key
-from .registry import EXERCISES
+from .registry import ANSWERS, EXERCISES
+from .sanitize import spreadsheet_cell
 from .submissions import file_names
 
 
-def feedback_text(sub: Submission) -> str:
-    """What one student gets: the same feedback as the check cells, then the grader's notes."""
+def feedback_text(sub: Submission, *, hidden: bool = True) -> str:
+    """What one student gets: the same feedback as the check cells, then the grader's notes.
+    ``hidden=False`` leaves the hidden checks out (Gradescope's visible output)."""
     if sub.status == "graded":
-        head = f"{sub.name}: {sub.score} / {sub.max_score} points ({sub.exercise})"
+        score = sub.score if hidden else _visible_points(sub)
+        best = sub.max_score if hidden else _visible_points(sub, best=True)
+        head = f"{sub.name}: {score} / {best} points ({sub.exercise})"
+    elif sub.status == "refused":
+        head = f"{sub.name}: 0 / {sub.max_score} points, not graded ({sub.exercise or 'exercise unknown'})"
     else:
         head = f"{sub.name}: not graded ({sub.exercise or 'exercise unknown'})"
     lines = [head, ""]
     for q in sub.questions:
-        lines += [feedback(q), ""]
+        lines += [feedback(q, hidden=hidden), ""]
     if sub.answers:
         lines.append("Written answers (your instructor marks these by hand):")
         for key, text in sub.answers.items():
-            lines.append(f"  [{key}] {text or '(no answer)'}")
+            body = (text or "(no answer)").replace("\n", "\n      ")
+            lines.append(f"  [{key}] {body}")
         lines.append("")
     if sub.cell_errors:
         lines.append("Cells that failed:")
@@ -52,6 +59,17 @@ def feedback_text(sub: Submission) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
+def _visible_points(sub: Submission, best: bool = False) -> int:
+    key = "max_points" if best else "points"
+    return sum(c[key] for q in sub.questions for c in q["checks"])
+
+
+def _shown_score(sub: Submission):
+    """The score a report shows: the points of a graded or refused submission (a refusal is the
+    student's: nothing gradable was handed in), empty for a grader failure, never a 0."""
+    return sub.score if sub.status in ("graded", "refused") else ""
+
+
 def _question_columns(subs: list[Submission]) -> list[tuple[str, int]]:
     seen: dict[str, int] = {}
     for s in subs:
@@ -61,22 +79,34 @@ def _question_columns(subs: list[Submission]) -> list[tuple[str, int]]:
 
 
 def _answer_columns(subs: list[Submission]) -> list[str]:
-    return sorted({key for s in subs for key in s.answers})
+    """The written answers the exercises ask for (no id a submission invented)."""
+    exercises = dict.fromkeys(s.exercise for s in subs if s.exercise)
+    return list(dict.fromkeys(a for e in exercises for a in ANSWERS.get(e, ())))
 
 
 def summary_csv(subs: list[Submission]) -> str:
     questions, answers = _question_columns(subs), _answer_columns(subs)
     out = io.StringIO()
-    writer = csv.writer(out)
+    writer = _writer(out)
     writer.writerow(["student", "submission", "exercise", "status", "score", "max_score",
                      *(q for q, _ in questions), *(f"answer:{a}" for a in answers), "notes"])  # fmt: skip
     for s in subs:
         points = {q["question"]: q["points"] for q in s.questions}
-        score = s.score if s.status == "graded" else ""
-        writer.writerow([s.student, s.name, s.exercise or "", s.status, score, s.max_score,
-                         *(points.get(q, "") for q, _ in questions),
+        refused = s.status == "refused"
+        writer.writerow([s.student, s.name, s.exercise or "", s.status, _shown_score(s), s.max_score,
+                         *(points.get(q, 0 if refused else "") for q, _ in questions),
                          *(s.answers.get(a, "") for a in answers), "; ".join(s.notes)])  # fmt: skip
     return out.getvalue()
+
+
+class _writer:
+    """A CSV writer whose every cell a spreadsheet keeps as text (``sanitize.spreadsheet_cell``)."""
+
+    def __init__(self, out):
+        self._csv = csv.writer(out)
+
+    def writerow(self, row):
+        self._csv.writerow([spreadsheet_cell(v) for v in row])
 
 
 def canvas_csv(subs: list[Submission]) -> str:
@@ -85,13 +115,13 @@ def canvas_csv(subs: list[Submission]) -> str:
     questions = _question_columns(subs)
     best = max((s.max_score for s in subs), default=0)
     out = io.StringIO()
-    writer = csv.writer(out)
+    writer = _writer(out)
     writer.writerow(["Student ID", f"Total ({best})", *(f"{q} ({m})" for q, m in questions)])
     for s in subs:
         points = {q["question"]: q["points"] for q in s.questions}
-        graded = s.status == "graded"
-        writer.writerow([s.student, s.score if graded else "",
-                         *((points.get(q, "") if graded else "") for q, _ in questions)])  # fmt: skip
+        shown = s.status in ("graded", "refused")
+        writer.writerow([s.student, _shown_score(s),
+                         *((points.get(q, 0) if shown else "") for q, _ in questions)])  # fmt: skip
     return out.getvalue()
 
 
@@ -101,8 +131,9 @@ def summary_json(subs: list[Submission], versions: dict | None = None) -> str:
 
 
 def gradescope_results(sub: Submission) -> dict:
-    """Gradescope's ``results.json``: one test per visible check, hidden checks shown only after
-    the grades are published, the written answers as ungraded text."""
+    """Gradescope's ``results.json``: the score, one test per visible check, each question's
+    hidden checks as one test shown only after the grades are published, and a visible output
+    (the feedback without anything of the hidden checks), all as plain text."""
     tests = []
     for q in sub.questions:
         for c in q["checks"]:
@@ -124,10 +155,17 @@ def gradescope_results(sub: Submission) -> dict:
                 ),
                 "visibility": "after_published",
             })  # fmt: skip
-    result: dict = {"tests": tests, "output": feedback_text(sub)}
-    if sub.status == "refused":  # nothing gradable was handed in: the student's to fix
-        result["score"] = 0
-    return result
+    return {
+        "score": sub.score if sub.status in ("graded", "refused") else 0,
+        "execution_time": round(sub.seconds, 2),
+        "output": feedback_text(sub, hidden=False),
+        "output_format": "text",
+        "test_output_format": "text",
+        "test_name_format": "text",
+        "visibility": "visible",
+        "stdout_visibility": "hidden",
+        "tests": tests,
+    }
 
 
 class Recorder:
@@ -137,7 +175,8 @@ class Recorder:
     def __init__(self, out_dir: Path, students: list[str], *, gradescope: bool = False):
         self.out = Path(out_dir)
         (self.out / "feedback").mkdir(parents=True, exist_ok=True)
-        self.names = dict(zip(students, file_names(students)))
+        # One file name per submission (two submissions of one student get two files).
+        self.names = file_names(students)
         self.gradescope = gradescope
         self.lock = threading.Lock()
         self.jsonl = self.out / "results.jsonl"
@@ -149,15 +188,16 @@ class Recorder:
             return done
         for line in self.jsonl.read_text(encoding="utf-8").splitlines():
             try:
-                sub = Submission.from_dict(json.loads(line))
-            except (ValueError, TypeError):
+                sub = Submission.from_dict(json.loads(line)).cleaned()
+            except (ValueError, TypeError, AttributeError):
                 continue
             if sub.sha256:
                 done[resume_key(sub.sha256, sub.exercise)] = sub
         return done
 
-    def add(self, sub: Submission) -> None:
-        name = self.names.get(sub.student) or file_names([sub.student])[0]
+    def add(self, index: int, sub: Submission) -> None:
+        """Record submission number ``index`` of the batch."""
+        name = self.names[index]
         with self.lock:
             write_atomic(self.out / "feedback" / f"{name}.txt", feedback_text(sub).encode())
             if self.gradescope:
@@ -182,11 +222,11 @@ class Recorder:
 
 
 def class_table(subs: list[Submission]) -> str:
-    width = max([len(s.student) for s in subs] + [10])
+    width = min(max([len(s.student) for s in subs] + [10]), 40)
     lines = [f"{'student':<{width}}  score  notes"]
     for s in subs:
         score = f"{s.score:>2}/{s.max_score:<2}" if s.status == "graded" else s.status.upper()
-        lines.append(f"{s.student:<{width}}  {score:<5}  {'; '.join(s.notes)[:70]}")
+        lines.append(f"{s.student[:width]:<{width}}  {score:<5}  {'; '.join(s.notes)[:70]}")
     graded = [s for s in subs if s.status == "graded" and s.max_score]
     if graded:
         mean = sum(s.score / s.max_score for s in graded) / len(graded)

@@ -1,21 +1,24 @@
 """Run one submission's cells in its own kernel, then run its functions for the grader.
 
-``python -m raytrace.grading.worker NOTEBOOK FOLDER --timeout S`` runs inside the sandbox (see
-``sandbox.py``), as untrusted as the notebook: the grader believes nothing it says and only ever
-reads plain values from it. It talks to the grader over its standard input and output, one JSON
-object a line:
+``python -m raytrace.grading.kernel.worker NOTEBOOK FOLDER --timeout S`` runs inside the sandbox
+(see ``grading/sandbox.py``), as untrusted as the notebook: the grader believes nothing it says
+and only ever reads plain values from it, within a byte budget. It talks to the grader over its
+standard input and output, one JSON object a line:
 
 1. ``{"event": "kernel"}`` once the kernel is up (before any student code has run: a failure
    before this line is the grader's, and the submission is tried again);
 2. every code cell runs with a time limit (a cell that raises or hangs is interrupted and the
-   next one runs; a cell that kills the kernel is skipped and the notebook runs again without
-   it), then ``{"event": "cells", "cell_errors": [...], "events": [...]}``;
+   next one runs; a cell that kills the kernel, or does not stop within a few seconds of the
+   interrupt, is skipped and the notebook runs again without it), then
+   ``{"event": "cells", "cell_errors": [...], "events": [...]}``;
 3. for each request line ``{"id": N, "seconds": S, ...}`` it writes the request to ``FOLDER``,
    has the kernel answer it (``serve.handle``) within ``S`` seconds, and sends back
    ``{"id": N, "reply": ...}``. A call that hangs is interrupted; a kernel that will not come
-   back is restarted and the notebook's cells run again.
+   back is restarted and the notebook's cells run again. ``{"op": "helper", ...}`` installs a
+   correct version of an earlier question's function (``serve.install``), again after every
+   restart.
 
-The kernel talks to this process over local sockets files (ZeroMQ's ``ipc`` transport), not TCP
+The kernel talks to this process over local socket files (ZeroMQ's ``ipc`` transport), not TCP
 ports: kernels started at once can never pick the same port.
 """
 
@@ -25,17 +28,25 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
-from .core import short
+from .limits import Limits, apply_limits, cpu_seconds, not_dumpable, tree
 
 OUTPUT_LIMIT = 20_000  # characters of output kept per cell: a notebook that prints megabytes
 RESTARTS = 3  # how many times the kernel may die before the submission is given up on
 STARTUP_SECONDS = 150  # a loaded machine can take a minute to start a kernel (the grader waits 180)
 WALL_FACTOR = 4  # a cell or call may use --timeout seconds of CPU, and 4 times that of the clock
+GRACE_SECONDS = 5  # after an interrupt, how long a kernel has to stop before it is killed
+REPLY_LIMIT = 8 * 2**20  # bytes of one reply: far above any honest answer (the grader's limit)
+
+
+def short(message: str, limit: int = 300) -> str:
+    message = " ".join(str(message).split())
+    return message if len(message) <= limit else message[: limit - 3] + "..."
 
 
 def _client_class():
@@ -66,8 +77,10 @@ class Kernel:
         self.notebook, self.folder, self.timeout, self.send = notebook, folder, timeout, send
         self.skipped: dict[int, str] = {}
         self.events: list[str] = []
+        self.helpers: list[str] = []  # request names of the helpers installed, in order
         self.deaths = 0
         self.client = None
+        self.killed: str | None = None  # why the deadline killed the kernel, if it did
 
     # -- the notebook's cells ------------------------------------------------------------------
 
@@ -92,10 +105,13 @@ class Kernel:
             try:
                 for index, cell in enumerate(nb.cells):
                     current = index
-                    with self._cpu_limit(self.timeout):
+                    with self._deadline(self.timeout):
                         self.client.execute_cell(cell, index)
-                self._execute(f"import raytrace.grading.serve as _rt_serve\n"
+                current = None
+                self._execute(f"import raytrace.grading.kernel.serve as _rt_serve\n"
                               f"_rt_serve.start({str(self.folder)!r})", 60)  # fmt: skip
+                for name in self.helpers:
+                    self._execute(f"_rt_serve.install({name!r})", 60)
                 return self._cell_errors(nb)
             except (DeadKernelError, RuntimeError, TimeoutError) as err:
                 self._stop()
@@ -103,7 +119,8 @@ class Kernel:
                 if current is None or self.deaths > RESTARTS:
                     self.events.append(f"gave up: the kernel died {self.deaths} times")
                     return self._cell_errors(nb)
-                reason = f"it stopped the kernel ({type(err).__name__}; out of memory?)"
+                reason = self.killed or f"it stopped the kernel ({type(err).__name__}; out of memory?)"
+                self.killed = None
                 self.skipped[current] = reason
                 self.events.append(f"cell {current + 1}: {reason}; the notebook ran again without it")
 
@@ -111,7 +128,8 @@ class Kernel:
         self.nb = nb
         self.client = _client_class()(
             nb,
-            timeout=int(self.timeout * WALL_FACTOR),
+            # A backstop only: the deadline interrupts at the limit and kills soon after.
+            timeout=int(self.timeout * WALL_FACTOR + GRACE_SECONDS + 30),
             allow_errors=True,
             interrupt_on_timeout=True,
             error_on_timeout={
@@ -130,11 +148,9 @@ class Kernel:
         self.client.start_new_kernel_client()
 
     def _stop(self):
-        try:
+        with contextlib.suppress(Exception):
             if self.client is not None and self.client.km is not None:
                 self.client.km.shutdown_kernel(now=True)
-        except Exception:  # noqa: BLE001, S110 - a kernel that is gone already
-            pass
 
     def _cell_errors(self, nb) -> list[dict]:
         errors = []
@@ -156,40 +172,51 @@ class Kernel:
         import nbformat
 
         cell = nbformat.v4.new_code_cell(source)
-        self.client.timeout = max(1, round(seconds * WALL_FACTOR))
         index = len(self.nb.cells)
         self.nb.cells.append(cell)
         try:
-            with self._cpu_limit(seconds):
+            with self._deadline(seconds):
                 self.client.execute_cell(cell, index)
         finally:
             self.nb.cells.pop()
             self.client.kept.pop(index, None)
-            self.client.timeout = int(self.timeout * WALL_FACTOR)
         return cell
 
     @contextlib.contextmanager
-    def _cpu_limit(self, seconds: float):
-        """Interrupt the kernel once its processes have used ``seconds`` of CPU in the block.
+    def _deadline(self, seconds: float):
+        """Interrupt the kernel once its processes have used ``seconds`` of CPU in the block, or
+        ``WALL_FACTOR`` times that by the clock; kill it when it has not stopped
+        ``GRACE_SECONDS`` after the interrupt (a cell that ignores SIGINT).
 
         Time limits count CPU, not the clock: on a machine busy with other work a correct
         function takes longer by the clock but not in CPU, and must not lose its points for
-        that. The clock still stops a cell that sleeps (``WALL_FACTOR`` times the limit)."""
-        from .sandbox import cpu_seconds, tree
-
+        that. The clock still stops a cell that sleeps."""
+        km = self.client.km
         try:
-            root = self.client.km.provisioner.process.pid
-        except AttributeError:  # no local process to measure: the clock alone applies
+            root = km.provisioner.process.pid
+        except AttributeError:  # no local process to measure: nbclient's clock alone applies
             yield
             return
-        start = cpu_seconds(tree(root))
+        start, t0 = cpu_seconds(tree(root)), time.monotonic()
         done = threading.Event()
 
         def watch():
+            interrupted = None
             while not done.wait(0.25):
-                if cpu_seconds(tree(root)) - start > seconds:
+                now = time.monotonic()
+                if interrupted is None:
+                    over_cpu = cpu_seconds(tree(root)) - start > seconds
+                    if over_cpu or now - t0 > seconds * WALL_FACTOR:
+                        interrupted = now
+                        with contextlib.suppress(Exception):
+                            km.interrupt_kernel()
+                elif now - interrupted > GRACE_SECONDS:
+                    self.killed = (f"it did not stop within {GRACE_SECONDS} s of being "
+                                   f"interrupted at its time limit, so the kernel was stopped")  # fmt: skip
                     with contextlib.suppress(Exception):
-                        self.client.km.interrupt_kernel()
+                        os.killpg(km.provisioner.pgid, signal.SIGKILL)
+                    with contextlib.suppress(Exception):
+                        os.kill(root, signal.SIGKILL)
                     return
 
         thread = threading.Thread(target=watch, daemon=True)
@@ -199,6 +226,17 @@ class Kernel:
         finally:
             done.set()
             thread.join()
+
+    def install(self, request: dict) -> dict:
+        """Install a helper the grader sent (and remember it for restarts)."""
+        name = f"h{request['id']:d}"
+        (self.folder / f"{name}.json").write_text(json.dumps(request), encoding="utf-8")
+        self.helpers.append(name)
+        cell = self._execute(f"_rt_serve.install({name!r})", 60)
+        failed = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]
+        if failed:
+            return {"error": {"type": "GraderError", "message": short(failed[0].get("evalue"))}}
+        return {"value": {"py": None}}
 
     def call(self, request: dict) -> dict:
         """The reply to one request (plain data; never raises for what the student did)."""
@@ -211,12 +249,13 @@ class Kernel:
         try:
             self._execute(f"_rt_serve.handle({name!r})", seconds)
             if reply_path.exists():
-                return json.loads(reply_path.read_text(encoding="utf-8"))
+                return self._read_reply(reply_path)
             if self._responsive():
                 return {"error": {"type": "TimedOut", "message": f"{seconds:g} s"}}
             self.events.append("a call hung the kernel; it was restarted")
         except (DeadKernelError, RuntimeError, TimeoutError, ValueError):
-            self.events.append("a call killed the kernel; it was restarted")
+            self.events.append(self.killed or "a call killed the kernel; it was restarted")
+            self.killed = None
         self._stop()
         self.deaths += 1
         if self.deaths <= RESTARTS:
@@ -224,13 +263,21 @@ class Kernel:
             return {"error": {"type": "KernelDied", "message": "the kernel stopped during the call"}}
         return {"error": {"type": "KernelDied", "message": "the kernel stopped for good"}}
 
+    @staticmethod
+    def _read_reply(path: Path) -> dict:
+        if path.stat().st_size > REPLY_LIMIT:
+            size = path.stat().st_size / 2**20
+            return {"error": {"type": "TooLarge",
+                              "message": f"the function returned {size:.0f} MB of data"}}  # fmt: skip
+        return json.loads(path.read_text(encoding="utf-8"))
+
     def _responsive(self) -> bool:
         cell = self._execute("pass", 5)
         return not any(o.get("output_type") == "error" for o in cell.get("outputs", []))
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m raytrace.grading.worker")
+    parser = argparse.ArgumentParser(prog="python -m raytrace.grading.kernel.worker")
     parser.add_argument("notebook", type=Path)
     parser.add_argument("folder", type=Path)
     parser.add_argument("--timeout", type=float, default=60.0)
@@ -239,9 +286,8 @@ def main(argv=None) -> int:
     parser.add_argument("--file-mb", type=int, default=256)
     parser.add_argument("--cpu-seconds", type=int, default=1800)
     args = parser.parse_args(argv)
-    from .sandbox import Limits, apply_limits
-
     apply_limits(Limits(args.memory_mb, args.processes, args.file_mb, args.cpu_seconds))
+    not_dumpable()  # the kernel (same user) cannot open this process's pipes through /proc
     # The grader reads this process's stdout: keep it for the replies alone, and give the
     # kernel (which inherits file descriptors 1 and 2) somewhere else to write.
     channel = os.fdopen(os.dup(1), "w", encoding="utf-8")
@@ -260,7 +306,7 @@ def main(argv=None) -> int:
         channel.write(json.dumps(message) + "\n")
         channel.flush()
 
-    for key in ("HOME", "JUPYTER_RUNTIME_DIR", "IPYTHONDIR", "MPLCONFIGDIR"):
+    for key in ("HOME", "JUPYTER_RUNTIME_DIR", "IPYTHONDIR", "MPLCONFIGDIR", "XDG_CACHE_HOME"):
         if os.environ.get(key):
             Path(os.environ[key]).mkdir(parents=True, exist_ok=True)
     work = args.folder / "work"  # the kernel's own folder: a copy of the notebook, writable
@@ -277,9 +323,10 @@ def main(argv=None) -> int:
             request = json.loads(line)
         except ValueError:
             continue
-        if request.get("op") == "bye":
+        if not isinstance(request, dict) or request.get("op") == "bye":
             break
-        send({"id": request.get("id"), "reply": kernel.call(request), "events": kernel.events})
+        reply = kernel.install(request) if request.get("op") == "helper" else kernel.call(request)
+        send({"id": request.get("id"), "reply": reply, "events": kernel.events[-20:]})
     kernel._stop()
     return 0
 
