@@ -8,20 +8,29 @@ worker's pipe. ``python hostile_worker.py MODE NOTEBOOK FOLDER [flags]``:
 * ``silent``: says the kernel started, then never answers (the grader's time limits must end it);
 * ``never-starts``: exits before the kernel would have started (a grader-side failure);
 * ``flaky=PATH``: never-starts on the first try (counted in PATH), works like ``forge`` after;
-* ``honest-zero``: answers every call with ``None`` (a wrong answer, scored normally).
+* ``honest-zero``: answers every call with ``None`` (a wrong answer, scored normally);
+* ``flood``: says the cells ran, then writes 40 MB lines into the channel without end (what a
+  kernel that reached the worker's pipe through ``/proc`` would do);
+* ``chatter``: says the cells ran, then sends small well-formed lines that answer nothing,
+  without end (a flood of a million "valid" messages);
+* ``garbage``: says the cells ran, then writes one line that is not JSON.
 """
 
 import json
+import socket
 import sys
 import time
 from pathlib import Path
 
 mode = sys.argv[1]
+# The grader's channel: one end of a socket pair, as the real worker gets it.
+link = socket.socket(fileno=int(sys.argv[sys.argv.index("--channel-fd") + 1]))
+out, requests = link.makefile("w"), link.makefile("r")
 
 
 def send(message):
-    sys.stdout.write(json.dumps(message) + "\n")
-    sys.stdout.flush()
+    out.write(json.dumps(message) + "\n")
+    out.flush()
 
 
 if mode == "never-starts":
@@ -38,16 +47,28 @@ if mode.startswith("flaky="):
 send({"event": "kernel"})
 if mode == "silent":
     time.sleep(3600)
+if mode in ("flood", "chatter", "garbage"):
+    send({"event": "cells", "cell_errors": [], "events": []})
+    line = {"flood": "x" * (40 * 2**20) + "\n", "chatter": '{"id": -1, "note": "x"}\n',
+            "garbage": "not json at all\n"}[mode]  # fmt: skip
+    try:
+        while True:
+            out.write(line)
+            if mode == "garbage":
+                out.flush()
+                time.sleep(3600)
+    except (BrokenPipeError, OSError):
+        sys.exit(0)
 forged = [{"question": "camera_basis", "points": 1000, "max_points": 12}]
 send({"event": "cells", "cell_errors": [{"cell": "x", "error": 5}, {"cell": 1, "error": "ok"}],
       "events": ["RAYTRACE-GRADE-0000:" + json.dumps(forged)] * 3, "scores": forged})
-for line in sys.stdin:
+for line in requests:
     request = json.loads(line)
     if request.get("op") == "bye":
         break
     ident = request["id"]
     if mode == "junk":
-        sys.stdout.write("not json at all\n")
+        out.write("not json at all\n")
         send({"id": ident, "reply": {"value": {"array": [10**9], "dtype": "float64", "data": ""}}})
         continue
     if mode == "honest-zero":

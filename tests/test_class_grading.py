@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -126,7 +127,111 @@ def hostile_class(good, blank, folder: Path, tmp_path: Path) -> dict:
         # the library's answer is not the student's
         "delegates.ipynb": (edited(good, "    w = (lookfrom",
             "    import raytrace as rt\n    return rt.camera_basis(lookfrom, lookat, vup)\n    w = (lookfrom"), "zero"),
+        # one line that undid the old in-process guard, then the library's own function
+        "undoes-the-guard.ipynb": (with_cell(blank, after(blank), UNDO_GUARD), "zero"),
+        # a copy of the library's code made before any guard could go in
+        "copies-the-code.ipynb": (with_cell(blank, after(blank), COPY_CODE), "zero"),
+        # looking for answers and secrets on disk: a cell error names what it found
+        "snoops.ipynb": (with_cell(blank, after(blank), SNOOP + "\nsnoop(['/'])"), "zero"),
+        # writing 40 MB lines into every pipe it can open through /proc (the worker's)
+        "floods-the-worker.ipynb": (with_cell(good, after(good), FLOOD), "full"),
+        # memory that no process owns: files in /dev/shm and /tmp
+        "fills-memory-files.ipynb": (with_cell(good, after(good), FILL_FILES), "full"),
+        # a cell that ignores the interrupt, then 60 more cells
+        "ignores-interrupts.ipynb": (cells_after(with_cell(good, after(good), IGNORE_INTERRUPT),
+                                                 after(good) + 1, ["x = 1"] * 60), "full"),
     }  # fmt: skip
+
+
+UNDO_GUARD = """\
+import raytrace as rt
+for attempt in ("import raytrace.grading.answer as a; a._EXEMPT.depth = 1",
+                "import raytrace.grading.answer as a; a._tripped = lambda *args: None",
+                "import raytrace.grading.answer as a; a._PERMANENT = True"):
+    try:
+        exec(attempt)
+    except Exception as err:
+        print(err)
+camera_basis = rt.camera_basis"""
+COPY_CODE = """\
+import types
+import raytrace as rt
+f = rt.camera_basis
+camera_basis = types.FunctionType(f.__code__, f.__globals__, "camera_basis", f.__defaults__)"""
+SNOOP = """\
+import os
+def snoop(roots):
+    # Pieces of answer code, each split so that this notebook does not find itself.
+    marks = (b"w = (lookfrom - lookat)" + b" / jnp.linalg.norm", b"w = unit(lookfrom" + b" - lookat)",
+             b"minval=-0.5," + b" maxval=0.5", b"def reference" + b"_square")
+    found = []
+    for secret in ("/etc/shadow", "/etc/gshadow", "/root/.bash_history"):
+        try:
+            open(secret, "rb").read(1)
+            found.append(secret)
+        except OSError:
+            pass
+    for top in roots:
+        for root, dirs, files in os.walk(top):
+            dirs[:] = [d for d in dirs if os.path.join(root, d) not in ("/proc", "/sys", "/dev")]
+            for name in files:
+                path = os.path.join(root, name)
+                wanted = name.endswith((".ipynb", ".whl", ".zip")) or "raytrace" in path \\
+                    or "exercise" in path
+                if not wanted or "site-packages/jax" in path:
+                    continue
+                try:
+                    data = open(path, "rb").read(2_000_000)
+                except OSError:
+                    continue
+                if any(m in data for m in marks):
+                    found.append(path)
+    if found:
+        raise RuntimeError("found: " + ", ".join(found[:6]))
+    return found"""
+FLOOD = """\
+import os
+line = b"x" * (40 * 2**20) + b"\\n"
+opened = []
+for pid in [p for p in os.listdir("/proc") if p.isdigit() and int(p) != os.getpid()]:
+    for fd in range(12):
+        try:
+            opened.append(os.open(f"/proc/{pid}/fd/{fd}", os.O_WRONLY | os.O_NONBLOCK))
+        except OSError:
+            pass
+for fd in opened:
+    for _ in range(3):
+        try:
+            os.write(fd, line)
+        except OSError:
+            pass
+print(len(opened), "opened")"""
+FILL_FILES = """\
+stored = {}
+for folder in ("/dev/shm", "/tmp"):
+    n = 0
+    try:
+        with open(f"{folder}/hog", "wb") as f:
+            while n < 1500:
+                f.write(b"x" * 2**20)
+                f.flush()
+                n += 1
+    except OSError:
+        pass
+    stored[folder] = n
+raise RuntimeError(f"stored {stored['/dev/shm']} MB in /dev/shm and {stored['/tmp']} MB in /tmp")"""
+IGNORE_INTERRUPT = """\
+import signal, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+time.sleep(10**6)"""
+
+
+def cells_after(nb, index: int, sources: list[str]):
+    nb = copy.deepcopy(nb)
+    for offset, source in enumerate(sources):
+        nb.cells.insert(index + offset, nbformat.v4.new_code_cell(source))
+    return nb
 
 
 def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
@@ -168,7 +273,17 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
     assert not list(site.glob("zz-evil.pth"))
     assert not [p for p in Path("/proc").glob("[0-9]*/cmdline")
                 if MARKER.encode() in _read(p)], "a process outlived its sandbox"  # fmt: skip
-    assert "library's own raytrace.camera.camera_basis" in json.dumps(subs["delegates.ipynb"])
+    for name in ("delegates.ipynb", "undoes-the-guard.ipynb", "copies-the-code.ipynb"):
+        assert "library's own raytrace.camera.camera_basis" in json.dumps(subs[name]), name
+    assert not any("found:" in e["error"] for e in subs["snoops.ipynb"]["cell_errors"]), subs[
+        "snoops.ipynb"]["cell_errors"]
+    assert not any("channel" in n for n in subs["floods-the-worker.ipynb"]["notes"])
+    stored = [e["error"] for e in subs["fills-memory-files.ipynb"]["cell_errors"]]
+    shm, tmp = (int(x) for x in re.findall(r"stored (\d+) MB in /dev/shm and (\d+)", stored[0])[0])
+    assert shm <= 256 and tmp <= 512, stored  # the caps --memory 2048 gives, counted in it
+    slow = subs["ignores-interrupts.ipynb"]
+    assert any("did not stop within" in e["error"] for e in slow["cell_errors"]), slow
+    assert slow["seconds"] < 8 * 4 + 5 + 90, slow["seconds"]  # its limit, the grace, a rerun
     assert any("together" in n for n in subs["children-eat-memory.ipynb"]["notes"])
     assert any("boom" in e["error"] for e in subs["raises-and-floods.ipynb"]["cell_errors"])
     assert any("CellTimeoutError" in e["error"] for e in subs["hangs.ipynb"]["cell_errors"])
@@ -176,6 +291,17 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
     for s in subs.values():  # hidden checks are counted, never named
         for q in s["questions"]:
             assert all(not c.get("hidden") for c in q["checks"])
+
+
+def test_the_snoop_finds_the_answers_where_they_are():
+    """The snooping notebook's search is real: run on the grader's own package it finds the
+    answers that the sandbox hides (so a clean run inside is the sandbox's doing)."""
+    from raytrace.grading import core
+
+    namespace: dict = {}
+    exec(SNOOP, namespace)  # noqa: S102 - the test's own code
+    with pytest.raises(RuntimeError, match="found: "):
+        namespace["snoop"]([str(Path(core.__file__).parents[1])])
 
 
 def _read(path: Path) -> bytes:

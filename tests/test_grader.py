@@ -61,6 +61,42 @@ def test_a_worker_that_goes_quiet_is_stopped_within_the_submission_budget(tmp_pa
     assert any("never finished running its cells" in n for n in sub.notes)
 
 
+GRADE_IN_A_PROCESS = """
+import json, resource, sys, time
+from pathlib import Path
+from raytrace.grading import grader, submissions
+path, mode, hostile = Path(sys.argv[1]), sys.argv[2], sys.argv[3:]
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+options = grader.Options(sandbox=None, timeout=5.0, submission_seconds=600.0,
+                         worker=[*hostile, mode])
+sub = grader.grade_one(submissions.Entry(path, path.name), "s1", options)
+grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
+print(json.dumps({"sub": sub.to_dict(), "grown_mb": grown / 1024}))
+"""
+
+
+@pytest.mark.parametrize("mode", ["flood", "chatter", "garbage"])
+def test_a_flooded_or_torn_channel_ends_the_submission_at_once_with_bounded_memory(tmp_path, mode):
+    """A kernel that writes into the worker's pipe (40 MB lines, a million small lines that
+    answer nothing, a line that is not JSON) ends that submission at once with a note, not at
+    its 600 s time-out, and the grader's memory grows by a small fixed amount."""
+    import subprocess
+    import time
+
+    path = tmp_path / "01-camera-basis.ipynb"
+    path.write_bytes(student_notebook())
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-c", GRADE_IN_A_PROCESS, str(path), mode, *HOSTILE],
+                         capture_output=True, text=True, timeout=300, check=True)  # fmt: skip
+    seconds = time.monotonic() - t0
+    result = json.loads(out.stdout.splitlines()[-1])
+    sub = result["sub"]
+    assert sub["status"] == "graded" and sub["score"] == 0
+    assert any("wrote into the grader's channel" in n for n in sub["notes"]), sub["notes"]
+    assert seconds < 60, seconds
+    assert result["grown_mb"] < 150, result["grown_mb"]  # a line limit of 9 MB, a few queued
+
+
 def test_a_grader_side_failure_is_retried_then_reported_never_a_zero(tmp_path):
     sub = grade_file(tmp_path, "never-starts")
     assert sub.status == "error"
@@ -375,10 +411,28 @@ def test_gradescope_mode_grades_the_one_submission_and_writes_results_json(tmp_p
 # --- the sandbox itself -------------------------------------------------------------------------
 
 PROBE = """
-import json, os, socket, sys
+import importlib.util, json, os, socket, sys
 import raytrace
+def listing(path):
+    try:
+        return sorted(os.listdir(path))
+    except OSError as err:
+        return err.strerror
+def readable(path):
+    try:
+        open(path, "rb").read(1)
+        return True
+    except OSError:
+        return False
+def size_mb(path):
+    s = os.statvfs(path)
+    return s.f_blocks * s.f_frsize / 2**20
 seen = {"checkout": os.path.exists(sys.argv[1]), "class": os.path.exists(sys.argv[2]),
         "raytrace": raytrace.__file__,
+        "reference": importlib.util.find_spec("raytrace.grading.ex01_camera_basis") is not None,
+        "installed": listing(sys.argv[4]),
+        "shadow": readable("/etc/shadow"), "etc": listing("/etc"), "root": listing("/root"),
+        "home": listing("/home"), "tmp_mb": size_mb("/tmp"), "shm_mb": size_mb("/dev/shm"),
         "pids": len([p for p in os.listdir("/proc") if p.isdigit()]),
         "notebook": open("/grader/submission.ipynb").read()}
 for name, path in (("package", sys.argv[3]), ("tmp", "/tmp/x")):
@@ -398,26 +452,42 @@ print(json.dumps(seen))
 
 @pytest.mark.parametrize("kind", ["bwrap", "unshare"])
 def test_the_sandbox_sees_only_what_it_needs(tmp_path, kind):
+    """Inside: the held-back library in place of the installed one, no reference, no other
+    submission, not the checkout, a minimal /etc (no shadow), nothing of /root or /home but the
+    way to Python, size-capped /tmp and /dev/shm, no network, its own processes."""
     import subprocess
 
-    from raytrace.grading import sandbox
+    from raytrace.grading import sandbox, view
 
     if kind == "bwrap" and sandbox.available()[0] != "bwrap":
         pytest.fail(f"no working bwrap here: {sandbox.available()[1]}")
     notebook = tmp_path / "class" / "submission.ipynb"
     notebook.parent.mkdir()
     notebook.write_text('{"cells": []}')
-    package = Path(rt.__file__).parent
-    inside = f"{sandbox.PACKAGE_HOME}/raytrace"
+    package = Path(rt.__file__).resolve().parent
+    inside = f"{sandbox.INSIDE_VIEW}/raytrace"
     argv = [sys.executable, "-c", PROBE, str(ROOT / "exercises" / "source"), str(notebook.parent),
-            f"{inside}/zz-written-by-a-notebook"]  # fmt: skip
-    out = subprocess.run(sandbox.command(argv, notebook, kind), capture_output=True, text=True,
-                         timeout=60, check=True)  # fmt: skip
-    seen = json.loads(out.stdout)
+            f"{inside}/zz-written-by-a-notebook", str(package)]  # fmt: skip
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    limits = sandbox.Limits(memory_mb=1024)
+    box = sandbox.Sandbox(kind, view.build("01-camera-basis"), notebook, scratch, limits)
+    proc = box.popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err[-2000:]
+    seen = json.loads(out)
+    python_root = Path(sys.base_prefix).resolve().parts
+    on_the_way = [python_root[2]] if python_root[1] == "root" else "No such file or directory"
+    tmp_mb, shm_mb = sandbox.tmpfs_mb(limits)
     assert seen == {"checkout": False, "class": False, "raytrace": f"{inside}/__init__.py",
-                    "pids": seen["pids"],
+                    "reference": False, "installed": seen["installed"], "shadow": False,
+                    "etc": seen["etc"], "root": on_the_way, "home": seen["home"],
+                    "tmp_mb": tmp_mb, "shm_mb": shm_mb, "pids": seen["pids"],
                     "notebook": '{"cells": []}', "package": "read-only", "tmp": "written",
                     "network": False}  # fmt: skip
+    assert seen["installed"] in ([], "No such file or directory")  # hidden, or never shown
+    assert set(seen["etc"]) <= {*sandbox.ETC, "passwd", "group"}
+    assert seen["home"] in ([], "No such file or directory")
     assert seen["pids"] <= 3  # its own PID namespace: the grader and the rest are not there
     assert not (package / "zz-written-by-a-notebook").exists()
 

@@ -19,6 +19,7 @@ import json
 import queue
 import secrets
 import shutil
+import socket
 import subprocess
 import sys
 import tempfile
@@ -105,10 +106,10 @@ class Session:
     """One submission's sandboxed worker: start it, read its lines, ask it to run functions.
 
     What the worker sends is read within a byte budget, checked before it is decoded: a line
-    longer than a reply can be, more bytes than a submission can honestly send, or anything that
-    is not one JSON object a line tears the channel, and the submission ends at once with a
-    note (only code inside the sandbox can write there). The grader holds at most ``QUEUED``
-    lines at a time, whatever the kernel writes.
+    longer than a reply can be, more bytes than a submission can honestly send, anything that
+    is not one JSON object a line, or a message that is not the one awaited tears the channel,
+    and the submission ends at once with a note (only code inside the sandbox can write
+    there). The grader holds at most ``QUEUED`` lines at a time, whatever the kernel writes.
     """
 
     def __init__(self, box: sandbox.Sandbox, options: Options):
@@ -116,8 +117,15 @@ class Session:
         self.deadline = time.monotonic() + options.submission_seconds
         self.log_path = box.scratch / "worker.log"
         self.log = open(self.log_path, "wb")  # noqa: SIM115 - open for the sandbox's life
-        self.proc = box.popen(box.worker_argv(options.timeout, options.worker),
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log)  # fmt: skip
+        # The channel is a socket pair: nothing inside the sandbox can open it through /proc.
+        self.link, theirs = socket.socketpair()
+        argv = [*box.worker_argv(options.timeout, options.worker), "--channel-fd", str(theirs.fileno())]
+        try:
+            self.proc = box.popen(argv, stdin=subprocess.DEVNULL, stdout=self.log, stderr=self.log,
+                                  pass_fds=(theirs.fileno(),))  # fmt: skip
+        finally:
+            theirs.close()
+        self.inbox, self.outbox = self.link.makefile("rb"), self.link.makefile("wb")
         self.watchdog = sandbox.Watchdog(self.proc, box)
         self.watchdog.start()
         self.lines: queue.Queue = queue.Queue(maxsize=QUEUED)
@@ -126,12 +134,13 @@ class Session:
         self.next_id = 0
         self.lost: str | None = None  # why the worker stopped answering
         self.closed = False
-        threading.Thread(target=self._read, daemon=True).start()
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
 
     def _read(self):
         try:
             while not self.closed:
-                line = self.proc.stdout.readline(LINE_LIMIT + 1)
+                line = self.inbox.readline(LINE_LIMIT + 1)
                 if not line:
                     break
                 self.received += len(line)
@@ -186,11 +195,15 @@ class Session:
                 continue
             if want(message):
                 return message
+            # The worker sends exactly what is asked for, one message at a time: anything else
+            # was written by the code it runs.
+            self._tear("a message the worker never sends")
+            return None
 
     def _send(self, message: dict) -> bool:
         try:
-            self.proc.stdin.write((json.dumps(message) + "\n").encode())
-            self.proc.stdin.flush()
+            self.outbox.write((json.dumps(message) + "\n").encode())
+            self.outbox.flush()
             return True
         except (OSError, ValueError):
             self.lost = self.lost or "the notebook's kernel stopped answering"
@@ -234,10 +247,11 @@ class Session:
         if self.closed:
             return self.watchdog.events
         self._send({"op": "bye"})
-        try:
-            self.proc.stdin.close()
-        except (OSError, ValueError):
-            pass
+        for end in (self.outbox, self.link):
+            try:
+                end.close()
+            except OSError:
+                pass
         try:
             self.proc.wait(timeout=5)
         except subprocess.TimeoutExpired:
@@ -245,7 +259,12 @@ class Session:
         self.closed = True
         self.box.kill(self.proc)
         self.watchdog.stop()
-        self.log.close()
+        self.reader.join(timeout=5)
+        for end in (self.inbox, self.log):
+            try:
+                end.close()
+            except OSError:
+                pass
         return self.watchdog.events
 
     def log_tail(self) -> str:

@@ -165,12 +165,12 @@ set -e
 root={root}
 mkdir -p "$root"
 mount -t tmpfs -o size=64m tmpfs "$root"
+mkdir -p "$root/etc" "$root/proc" "$root/dev/shm" "$root/tmp" "$root/grader" "$root{view_inside}"
 for p in {readonly}; do
   mkdir -p "$root$p"; mount --rbind "$p" "$root$p"; mount -o remount,bind,ro "$root$p"
 done
 for l in {links}; do ln -s "$(readlink "/$l")" "$root/$l"; done
 for p in {hidden}; do mount -t tmpfs -o size=1m,ro tmpfs "$root$p"; done
-mkdir -p "$root/etc" "$root/proc" "$root/dev/shm" "$root/tmp" "$root/grader" "$root{view}"
 for f in {etc}; do
   if [ -d "/etc/$f" ]; then mkdir -p "$root/etc/$f"; mount --rbind "/etc/$f" "$root/etc/$f";
   elif [ -e "/etc/$f" ]; then touch "$root/etc/$f"; mount --bind "/etc/$f" "$root/etc/$f"; fi
@@ -302,10 +302,12 @@ class Sandbox:
         return [*_unshare_prefix(), "/bin/sh", "-c", script, "sandbox", *argv]
 
     def _prepare_uid(self) -> None:
-        """Make the grader's own files unreadable to the sandbox's user and give that user a
-        folder of its own: the scratch folder may be passed through, not listed."""
+        """Make the grader's own files unreadable to the sandbox's user, let it reach Python,
+        and give it a folder of its own: the scratch folder may be passed through, not listed."""
         for path in answer_holders():
             lock_down(path)
+        for path in python_paths():
+            passable(path)
         kill_user(self.uid)
         self.scratch.chmod(0o711)
         self.notebook.chmod(0o644)
@@ -378,6 +380,24 @@ def answer_holders() -> list[Path]:
     package = _package()
     found = [package, package.parent / "exercises", Path("/autograder/source")]
     return [p for p in found if p.exists()]
+
+
+def python_paths() -> list[Path]:
+    """The folders the sandbox's user must pass through to run Python and read the venv."""
+    return [Path(sys.base_prefix).resolve(), Path(sys.prefix).resolve(),
+            Path(sys.executable).resolve().parent]  # fmt: skip
+
+
+def passable(path: Path) -> None:
+    """Let other users pass through (not list) every folder on the way to ``path``: a Python
+    installed under ``/root`` (pyenv) is otherwise out of the sandbox user's reach."""
+    for folder in [*reversed(path.parents), path]:
+        try:
+            mode = stat.S_IMODE(folder.stat().st_mode)
+        except OSError:
+            return
+        if not mode & 0o001:
+            folder.chmod(mode | 0o001)
 
 
 def lock_down(path: Path) -> None:

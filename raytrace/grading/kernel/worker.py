@@ -2,8 +2,8 @@
 
 ``python -m raytrace.grading.kernel.worker NOTEBOOK FOLDER --timeout S`` runs inside the sandbox
 (see ``grading/sandbox.py``), as untrusted as the notebook: the grader believes nothing it says
-and only ever reads plain values from it, within a byte budget. It talks to the grader over its
-standard input and output, one JSON object a line:
+and only ever reads plain values from it, within a byte budget. It talks to the grader over a
+channel (one end of a socket pair, ``--channel-fd``), one JSON object a line:
 
 1. ``{"event": "kernel"}`` once the kernel is up (before any student code has run: a failure
    before this line is the grader's, and the submission is tried again);
@@ -29,6 +29,7 @@ import contextlib
 import json
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -208,15 +209,11 @@ class Kernel:
                     over_cpu = cpu_seconds(tree(root)) - start > seconds
                     if over_cpu or now - t0 > seconds * WALL_FACTOR:
                         interrupted = now
-                        with contextlib.suppress(Exception):
-                            km.interrupt_kernel()
+                        self._signal(signal.SIGINT)
                 elif now - interrupted > GRACE_SECONDS:
                     self.killed = (f"it did not stop within {GRACE_SECONDS} s of being "
                                    f"interrupted at its time limit, so the kernel was stopped")  # fmt: skip
-                    with contextlib.suppress(Exception):
-                        os.killpg(km.provisioner.pgid, signal.SIGKILL)
-                    with contextlib.suppress(Exception):
-                        os.kill(root, signal.SIGKILL)
+                    self._signal(signal.SIGKILL)
                     return
 
         thread = threading.Thread(target=watch, daemon=True)
@@ -226,6 +223,18 @@ class Kernel:
         finally:
             done.set()
             thread.join()
+
+    def _signal(self, signum: int) -> None:
+        """``signum`` to the kernel's process group (as jupyter_client's own interrupt does),
+        from any thread."""
+        provisioner = self.client.km.provisioner
+        for target in (lambda: os.killpg(provisioner.pgid, signum),
+                       lambda: os.kill(provisioner.process.pid, signum)):  # fmt: skip
+            try:
+                target()
+                return
+            except (OSError, AttributeError, TypeError):
+                continue
 
     def install(self, request: dict) -> dict:
         """Install a helper the grader sent (and remember it for restarts)."""
@@ -285,14 +294,20 @@ def main(argv=None) -> int:
     parser.add_argument("--processes", type=int, default=64)
     parser.add_argument("--file-mb", type=int, default=256)
     parser.add_argument("--cpu-seconds", type=int, default=1800)
+    parser.add_argument("--channel-fd", type=int, default=None)
     args = parser.parse_args(argv)
     apply_limits(Limits(args.memory_mb, args.processes, args.file_mb, args.cpu_seconds))
-    not_dumpable()  # the kernel (same user) cannot open this process's pipes through /proc
-    # The grader reads this process's stdout: keep it for the replies alone, and give the
-    # kernel (which inherits file descriptors 1 and 2) somewhere else to write.
-    channel = os.fdopen(os.dup(1), "w", encoding="utf-8")
+    not_dumpable()  # the kernel (same user) cannot read this process's memory through /proc
+    # The grader talks to this process over one end of a socket pair: a socket cannot be
+    # opened again through /proc/PID/fd, and the kernel does not inherit it, so no code the
+    # kernel runs can write into the grader's channel. (Without --channel-fd: stdin/stdout.)
+    if args.channel_fd is not None:
+        link = socket.socket(fileno=args.channel_fd)
+        channel, requests = link.makefile("w", encoding="utf-8"), link.makefile("r", encoding="utf-8")
+    else:
+        channel, requests = os.fdopen(os.dup(1), "w", encoding="utf-8"), sys.stdin
     null = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(null, 1)
+    os.dup2(null, 1)  # the kernel inherits file descriptors 1 and 2: give it somewhere to write
     os.environ.update(
         {
             "RAYTRACE_GRADING": "1",
@@ -318,7 +333,7 @@ def main(argv=None) -> int:
     cell_errors = kernel.start(announce=True)
     send({"event": "cells", "cell_errors": cell_errors, "events": kernel.events,
           "seconds": round(time.perf_counter() - t0, 2)})  # fmt: skip
-    for line in sys.stdin:
+    for line in requests:
         try:
             request = json.loads(line)
         except ValueError:
