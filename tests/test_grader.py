@@ -8,6 +8,7 @@ against real sandboxed kernels are in ``test_notebooks.py``.
 from __future__ import annotations
 
 import csv
+import importlib
 import io
 import json
 import os
@@ -156,6 +157,23 @@ def test_the_instructor_s_exercise_wins_and_a_mismatch_is_noted(tmp_path):
     del nb["metadata"]["raytrace"]
     entry = submissions.Entry(tmp_path / "hw.ipynb", "hw.ipynb")
     assert submissions.exercise_of(parsed(nb), entry, None) == (None, [])
+
+
+def test_same_named_files_given_as_arguments_are_distinct_students(tmp_path, monkeypatch):
+    """``raytrace grade subs/*/hw.ipynb``: two students, two rows, two feedback files."""
+    from raytrace.grading import batch
+
+    for folder in ("a", "b"):
+        (tmp_path / "subs" / folder).mkdir(parents=True)
+        (tmp_path / "subs" / folder / "hw.ipynb").write_bytes(student_notebook())
+    monkeypatch.chdir(tmp_path)
+    subs, written = batch.grade_folder(["subs/a/hw.ipynb", "subs/b/hw.ipynb"], tmp_path / "g",
+                                       options("honest-zero", exercise="01"))  # fmt: skip
+    assert [s.student for s in subs] == ["a/hw", "b/hw"]
+    assert len({s.name for s in subs}) == 2
+    assert sorted(p.name for p in (tmp_path / "g" / "feedback").iterdir()) == ["a__hw.txt", "b__hw.txt"]
+    rows = list(csv.DictReader(io.StringIO(Path(written["csv"]).read_text())))
+    assert [r["submission"] for r in rows] == ["a/hw.ipynb", "b/hw.ipynb"]
 
 
 def test_same_named_submissions_get_distinct_ids_and_feedback_files(tmp_path):
@@ -324,14 +342,117 @@ def _graded_sub() -> grader.Submission:
 
 
 def test_gradescope_results_follow_their_spec_with_hidden_checks_after_publishing():
-    results = reports.gradescope_results(_graded_sub())
+    sub = _graded_sub()
+    results = reports.gradescope_results(sub)
     assert results["tests"]
     for test in results["tests"]:
         assert set(test) == {"name", "score", "max_score", "output", "visibility"}
+    assert results["score"] == sub.score == sum(t["score"] for t in results["tests"])
+    assert results["output_format"] == results["test_output_format"] == "text"  # no HTML
+    assert isinstance(results["execution_time"], float)
     hidden = [t for t in results["tests"] if "hidden" in t["name"]]
     assert hidden and all(t["visibility"] == "after_published" for t in hidden)
     assert all("on an input of this run:" in t["output"] for t in hidden)  # what they saw
     assert "u and w are orthonormal" in results["output"]
+    # the visible output says nothing of the hidden checks, nor their points
+    assert "hidden" not in results["output"] and "on an input of this run" not in results["output"]
+    visible = sum(t["score"] for t in results["tests"] if t["visibility"] == "visible")
+    assert f"{visible} / " in results["output"].splitlines()[0]
+
+
+HOSTILE_TEXT = "=HYPERLINK(\"http://x\",\"y\")\x1b]0;pwned\x07\x1b[31m\r\n<script>alert(1)</script>\u202e"
+
+
+def test_nothing_a_student_wrote_can_act_on_the_reader_of_a_report(tmp_path):
+    """A file name that is a formula, escapes, CR/LF and HTML in a written answer and in an
+    exception message: every report gets them as inert text (formulas behind a quote, no control
+    character or escape sequence anywhere), and only the exercise's own answer ids are kept."""
+    name = "=HYPERLINK(x)+cmd|' C calc'!A0.ipynb"
+    path = tmp_path / name
+    nb = json.loads(student_notebook())
+    for cell in nb["cells"]:
+        if cell.get("metadata", {}).get("raytrace", {}).get("answer"):
+            cell["source"] = "**Your answer:** " + HOSTILE_TEXT
+    for n in range(2000):  # answer ids the exercise does not ask for
+        nb["cells"].append({"cell_type": "markdown", "metadata": {"raytrace": {"answer": f"x{n}"}},
+                            "source": "**Your answer:** " + "z" * 5000})  # fmt: skip
+    path.write_text(json.dumps(nb))
+    out = tmp_path / "grades"
+    from raytrace.grading import batch
+
+    subs, written = batch.grade_folder([str(path)], out, options("honest-zero", exercise="01"))
+    sub = subs[0]
+    texts = {p.name: p.read_text() for p in (out / "feedback").iterdir()}
+    texts.update({k: Path(written[k]).read_text() for k in ("csv", "json", "canvas")})
+    texts["gradescope"] = json.dumps(reports.gradescope_results(sub))
+    texts["table"] = reports.class_table(subs)
+    for label, text in texts.items():
+        assert "\x1b" not in text and "\u202e" not in text and "\r" not in text, label
+        assert "\\u001b" not in text.lower(), label  # not even JSON-escaped
+    for row in csv.reader(io.StringIO(texts["csv"])):
+        assert not any(cell.startswith(("=", "+", "-", "@")) for cell in row), row
+    rows = list(csv.reader(io.StringIO(texts["csv"])))
+    assert rows[0].count("answer:why-v-is-unit") == 1 and len(rows[0]) < 30  # no invented ids
+    assert rows[1][0].startswith("'=")  # the student's file name stays text in a spreadsheet
+    canvas = list(csv.reader(io.StringIO(texts["canvas"])))
+    assert canvas[1][0].startswith("'=")
+    assert len(texts["csv"]) < 50_000
+
+
+def test_a_malformed_notebook_is_refused_and_the_class_summaries_are_still_written(tmp_path):
+    """Valid JSON, wrong shapes: a cell that is a string, a cell's metadata a list, a source of
+    numbers, outputs of any type. Each is refused with a note naming what is wrong (a zero, the
+    student's), the others are graded, and every summary is written."""
+    folder = tmp_path / "class"
+    folder.mkdir()
+    good = json.loads(student_notebook())
+    shapes = {
+        "cell-is-a-string": lambda nb: nb["cells"].insert(1, "print('hi')"),
+        "metadata-is-a-list": lambda nb: nb["cells"][1].__setitem__("metadata", [1, 2]),
+        "source-of-numbers": lambda nb: nb["cells"][1].__setitem__("source", [1, 2]),
+        "unknown-cell-type": lambda nb: nb["cells"][1].__setitem__("cell_type", {"x": 1}),
+        "top-metadata-list": lambda nb: nb.__setitem__("metadata", []),
+    }
+    for name, damage in shapes.items():
+        nb = json.loads(json.dumps(good))
+        damage(nb)
+        (folder / f"{name}.ipynb").write_text(json.dumps(nb))
+    nb = json.loads(json.dumps(good))
+    nb["cells"][1]["outputs"] = "not a list"  # outputs are never read: graded as usual
+    nb["cells"][1]["cell_type"] = "code"
+    (folder / "odd-outputs.ipynb").write_text(json.dumps(nb))
+    (folder / "fine.ipynb").write_bytes(student_notebook())
+    from raytrace.grading import batch
+
+    subs, written = batch.grade_folder([str(folder)], tmp_path / "g", options("honest-zero",
+                                       exercise="01"))  # fmt: skip
+    by = {s.name.removesuffix(".ipynb"): s for s in subs}
+    for name in shapes:
+        assert by[name].status == "refused" and by[name].score == 0, name
+        assert by[name].notes[0].startswith("not graded: "), by[name].notes
+    assert by["fine"].status == by["odd-outputs"].status == "graded"
+    for key in ("csv", "json", "canvas"):
+        assert Path(written[key]).exists()
+    rows = {r["submission"]: r for r in csv.DictReader(io.StringIO(Path(written["csv"]).read_text()))}
+    assert rows["cell-is-a-string.ipynb"]["score"] == "0"  # the student's zero, with its note
+
+
+def test_gradescope_mode_writes_a_zero_for_what_the_student_broke_and_nothing_for_a_grader_failure(
+    tmp_path,
+):
+    from raytrace.grading import batch
+
+    source = tmp_path / "submission"
+    source.mkdir()
+    (source / "hw.ipynb").write_text('{"cells": ["not a cell"]}')
+    results = tmp_path / "results" / "results.json"
+    sub = batch.grade_gradescope(source, results, options("honest-zero", exercise="01"))
+    data = json.loads(results.read_text())
+    assert sub.status == "refused" and data["score"] == 0
+    assert "cell 1 is not a notebook cell" in data["output"]
+    (source / "hw.ipynb").write_bytes(student_notebook())
+    sub = batch.grade_gradescope(source, results, options("never-starts", exercise="01"))
+    assert sub.status == "error" and not results.exists()  # a stale file is not left either
 
 
 def test_canvas_csv_has_the_student_the_total_and_each_maximum_in_its_header():
@@ -451,7 +572,7 @@ print(json.dumps(seen))
 
 
 @pytest.mark.parametrize("kind", ["bwrap", "unshare"])
-def test_the_sandbox_sees_only_what_it_needs(tmp_path, kind):
+def test_the_sandbox_sees_only_what_it_needs(tmp_path, kind, monkeypatch):
     """Inside: the held-back library in place of the installed one, no reference, no other
     submission, not the checkout, a minimal /etc (no shadow), nothing of /root or /home but the
     way to Python, size-capped /tmp and /dev/shm, no network, its own processes."""
@@ -470,6 +591,8 @@ def test_the_sandbox_sees_only_what_it_needs(tmp_path, kind):
             f"{inside}/zz-written-by-a-notebook", str(package)]  # fmt: skip
     scratch = tmp_path / "scratch"
     scratch.mkdir()
+    monkeypatch.setenv("PATH", "/usr/bin:/bin")  # chroot is in /usr/sbin: found all the same
+    left_before = set(Path("/tmp").glob("raytrace-root.*"))
     limits = sandbox.Limits(memory_mb=1024)
     box = sandbox.Sandbox(kind, view.build("01-camera-basis"), notebook, scratch, limits)
     proc = box.popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -490,6 +613,7 @@ def test_the_sandbox_sees_only_what_it_needs(tmp_path, kind):
     assert seen["home"] in ([], "No such file or directory")
     assert seen["pids"] <= 3  # its own PID namespace: the grader and the rest are not there
     assert not (package / "zz-written-by-a-notebook").exists()
+    assert set(Path("/tmp").glob("raytrace-root.*")) == left_before  # nothing left on the host
 
 
 def test_grade_refuses_without_a_sandbox_unless_told(tmp_path, monkeypatch, capsys):
@@ -517,3 +641,115 @@ def test_a_question_may_allow_library_functions_and_what_they_call():
     assert run_question(allowed, f).points == 1
     forbidden = Question("x", "f", "t", (Check("c", 1, check),))
     assert run_question(forbidden, f).points == 0
+
+
+# --- what the sandbox's library holds back ------------------------------------------------------------
+
+
+def _stub_target(fn) -> str | None:
+    """The name a held-back stand-in raises for, or None when ``fn`` is a real function."""
+    import ast
+
+    if len(fn.body) == 1 and isinstance(fn.body[0], ast.Raise):
+        call = fn.body[0].exc
+        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "_held_back":
+            return call.args[0].value
+    return None
+
+
+def _functions(tree):
+    import ast
+
+    def walk(node, scope):
+        for child in getattr(node, "body", []):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                yield ".".join([*scope, child.name]), child
+            elif isinstance(child, ast.ClassDef):
+                yield from walk(child, [*scope, child.name])
+
+    return walk(tree, [])
+
+
+@pytest.mark.parametrize("exercise", list(registry.EXERCISES))
+def test_the_sandbox_library_holds_no_answer_to_its_exercise(exercise):
+    """In the copy the sandbox sees: each function a question names in ``holds_back`` raises,
+    so does every function outside the student's toolbox, no grading module but the kernel side
+    exists, and no docstring states a formula; each helper the grader sends uses only what the
+    copy keeps."""
+    import ast
+
+    from raytrace.grading import answer, view
+
+    folder = view.build(exercise) / "raytrace"
+    held = registry.held_back(exercise)
+    stubs, real = set(), set()
+    for path in folder.rglob("*.py"):
+        parts = path.relative_to(folder).with_suffix("").parts
+        module = ".".join(("raytrace", *parts)).removesuffix(".__init__")
+        if parts[0] == "grading":
+            assert parts in {("grading", "__init__"), ("grading", "pictures")} or parts[1] == "kernel"
+            continue
+        if parts == ("_held_back",):  # the stand-ins' own module
+            continue
+        tree = ast.parse(path.read_text())
+        for qualname, fn in _functions(tree):
+            target = _stub_target(fn)
+            (stubs if target else real).add(f"{module}.{qualname}")
+            if held.function_held(module, qualname):
+                assert target == f"{module}.{qualname}", (module, qualname)
+        assert ast.get_docstring(tree) is None, module
+    for question in registry.exercise(exercise):
+        for name in question.holds_back:
+            module, _, function = name.rpartition(".")
+            assert callable(getattr(importlib.import_module(module), function)), name  # real
+            assert name in stubs, name
+    assert real and "raytrace.vec.unit" in real  # the toolbox is whole
+    for question in registry.exercise(exercise):
+        if question.reference is None or not any(question.name in q.helpers
+                                                 for q in registry.exercise(exercise)):  # fmt: skip
+            continue
+        for target in answer.helper_spec(question.name)["globals"].values():
+            module, _, qualname = target.partition(":")
+            assert not module.startswith("raytrace.grading"), target
+            if module.startswith("raytrace"):
+                assert module in registry.STUDENT_LIBRARY and f"{module}.{qualname}" not in stubs
+                assert not held.function_held(module, qualname) or not qualname, target
+
+
+def test_the_sandbox_library_imports_and_its_stand_ins_say_what_they_hold_back():
+    import subprocess
+
+    from raytrace.grading import view
+
+    code = (
+        "import raytrace, raytrace.grading.kernel.serve, raytrace.render\n"
+        "from raytrace.grading import check, score, grading\n"
+        "from raytrace.grading.pictures import show_camera_basis\n"
+        "assert grading() and show_camera_basis(None) is None and check('x', None) is None\n"
+        "import raytrace._held_back as h\n"
+        "for f in (raytrace.camera_basis, raytrace.render):\n"
+        "    try:\n        f(None, None, None)\n    except h.HeldBack as err:\n        print(err)\n"
+        "print(h.calls)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={"PYTHONPATH": str(view.build("01")), "JAX_PLATFORMS": "cpu"},
+                         cwd="/", check=True)  # fmt: skip
+    assert "raytrace.camera.camera_basis is held back while the grader runs" in out.stdout
+    assert "['raytrace.camera.camera_basis', 'raytrace.render.render']" in out.stdout
+
+
+def test_a_delegated_cgroup_caps_a_submission_and_none_is_made_where_none_is_delegated(tmp_path):
+    from raytrace.grading import sandbox
+
+    own = next(line[3:] for line in Path("/proc/self/cgroup").read_text().splitlines()
+               if line.startswith("0::"))  # fmt: skip
+    folder = tmp_path / own.lstrip("/")
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "cgroup.subtree_control").write_text("cpu io\n")
+    limits = sandbox.Limits(memory_mb=2048, processes=32)
+    assert sandbox.cgroup_for(limits, tmp_path) is None  # memory is not handed down
+    (folder / "cgroup.subtree_control").write_text("cpu io memory pids\n")
+    group = sandbox.cgroup_for(limits, tmp_path)
+    assert group is not None and group.path.parent == folder
+    assert (group.path / "memory.max").read_text() == f"{2048 * 2**20}\n"
+    assert (group.path / "memory.swap.max").read_text() == "0\n"

@@ -59,6 +59,10 @@ class Options:
     submission_seconds: float = 900.0  # the most one submission may take, all in
     worker: list[str] | None = None  # the worker's command (tests swap in a hostile one)
 
+    def __post_init__(self):
+        if self.exercise is not None:  # "01" or "1" names exercise 01 by its full name
+            self.exercise = exercise_questions(self.exercise)[0].exercise
+
 
 @dataclasses.dataclass
 class Submission:

@@ -43,7 +43,7 @@ from pathlib import Path
 
 from .kernel.limits import Limits, cpu_seconds, limit_arguments, owned_by, resident_mb, tree
 
-__all__ = ["Limits", "Sandbox", "available", "cpu_seconds", "limit_arguments", "tree"]
+__all__ = ["Limits", "Sandbox", "available", "cpu_seconds", "limit_arguments", "owned_by", "tree"]
 
 INSIDE_VIEW = "/opt/raytrace-grader"  # where the held-back library is seen inside a namespace
 INSIDE_NOTEBOOK = "/grader/submission.ipynb"

@@ -60,6 +60,7 @@ def package_dir() -> Path:
 
 def build(exercise: str) -> Path:
     """A folder holding the held-back ``raytrace`` for ``exercise`` (built once per run)."""
+    exercise = registry.exercise(exercise)[0].exercise
     with _lock:
         if not _root:
             root = Path(tempfile.mkdtemp(prefix="raytrace-view-"))
