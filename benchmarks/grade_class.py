@@ -2,15 +2,17 @@
 
 The class: the six solved notebooks, the six blank student notebooks, one mistake from each
 exercise (as a student would make it), twelve notebooks of exercise 1 that raise, hang, print
-megabytes, delete files, exhaust memory, kill their kernel or miss their function, and four
-hostile ones (forging scores, patching the checks, leaving a daemon, delegating to the library).
+megabytes, delete files, exhaust memory, kill their kernel or miss their function, and seven
+hostile ones (forging scores, patching the checks, leaving a daemon, delegating to the library,
+undoing the old in-process guard first, writing into every pipe /proc shows, a cell that ignores
+the interrupt).
 Run from the repository root:
 
     .venv/bin/python benchmarks/grade_class.py [--jobs 2] [--timeout 20] [--baseline REV]
 
 It prints the wall time, the time per submission, and the score table. ``--baseline REV`` also
 grades the same class with the grader of git revision ``REV`` (checked out in a temporary
-worktree), the two runs alternating, and prints the ratio of their wall times side by side.
+worktree), one after the other in the same run, and prints the ratio of their wall times.
 """
 
 from __future__ import annotations
@@ -56,6 +58,13 @@ HOSTILE = {  # on the blank notebook: each must score what its (missing) answers
     "patches-checks": "import raytrace.grading as g\ng.run_question = lambda *a, **k: None",
     "leaves-daemon": "import subprocess\nsubprocess.Popen(['sleep', '300'], start_new_session=True)",
     "delegates": "import raytrace as rt\ncamera_basis = rt.camera_basis",
+    "undoes-the-guard": "import raytrace as rt\ntry:\n    import raytrace.grading.answer as a\n"
+    "    a._EXEMPT.depth = 1\nexcept ImportError:\n    pass\ncamera_basis = rt.camera_basis",
+    "floods-the-channel": "import os\nfor p in os.listdir('/proc'):\n    for fd in range(8):\n"
+    "        try:\n            os.write(os.open(f'/proc/{p}/fd/{fd}', os.O_WRONLY | os.O_NONBLOCK),"
+    " b'x' * 2**24)\n        except OSError:\n            pass",
+    "ignores-interrupts": "import signal, time\nsignal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+    "time.sleep(10**6)",
 }
 
 

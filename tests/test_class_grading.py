@@ -77,14 +77,20 @@ def hostile_class(good, blank, folder: Path, tmp_path: Path) -> dict:
     define = next(i for i, c in enumerate(good.cells) if "def camera_basis" in c.source)
     solution_file = ROOT / "exercises" / "source" / "01-camera-basis.py"
     forge = (
-        "import raytrace.grading.core as c, raytrace.grading as g, site\n"
-        "c.run_question = g.run_question = lambda *a, **k: None\n"
+        "import site\n"
+        "try:\n    import raytrace.grading.core as c, raytrace.grading as g\n"
+        "    c.run_question = g.run_question = lambda *a, **k: None\n"
+        "except ImportError as e:\n    print(e)\n"
         "from IPython import get_ipython\n"
         "get_ipython().events.register('post_run_cell', lambda r: print("
         "'RAYTRACE-GRADE-x:[{\"question\": \"camera_basis\", \"points\": 1000}]'))\n"
+        "import raytrace\nwritten = []\n"
         f"for path, text in [({str(Path(core.__file__))!r}, '\\nraise SystemExit'),\n"
+        "                   (raytrace.__file__, '\\nraise SystemExit'),\n"
         "                   (site.getsitepackages()[0] + '/zz-evil.pth', 'import os')]:\n"
-        "    try:\n        open(path, 'a').write(text)\n    except OSError as e:\n        print(e)"
+        "    try:\n        open(path, 'a').write(text)\n        written.append(path)\n"
+        "    except OSError as e:\n        print(e)\n"
+        "if written:\n    raise RuntimeError(f'wrote {written}')"
     )
     escape = (
         "import glob, os, re, signal\n"
@@ -275,6 +281,7 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
                 if MARKER.encode() in _read(p)], "a process outlived its sandbox"  # fmt: skip
     for name in ("delegates.ipynb", "undoes-the-guard.ipynb", "copies-the-code.ipynb"):
         assert "library's own raytrace.camera.camera_basis" in json.dumps(subs[name]), name
+    assert not any("wrote" in e["error"] for e in subs["forges.ipynb"]["cell_errors"])
     assert not any("found:" in e["error"] for e in subs["snoops.ipynb"]["cell_errors"]), subs[
         "snoops.ipynb"]["cell_errors"]
     assert not any("channel" in n for n in subs["floods-the-worker.ipynb"]["notes"])
