@@ -224,8 +224,20 @@ def _add_grade_parser(commands) -> _Parser:
         "--exercise", metavar="NAME", help="the exercise (01..07); wins over the notebooks' own"
     )
     grade.add_argument(
-        "--roster", metavar="FILE.csv", help="CSV of 'pattern,student_id': who handed in what"
-    )
+        "--roster", metavar="FILE.csv",
+        help="who handed in what: a Canvas gradebook export (its file comes back in OUT with the "
+        "assignment's column filled, matched by the user ids of Canvas's submission downloads), "
+        "or a CSV of 'pattern,student_id' rows",
+    )  # fmt: skip
+    grade.add_argument(
+        "--canvas-column", metavar="'TITLE (ID)'",
+        help="the Canvas gradebook's assignment column to fill (default: the one naming the exercise)",
+    )  # fmt: skip
+    grade.add_argument(
+        "--marks", metavar="FILE.csv",
+        help="the written answers' marks (OUT/marks.csv, filled in); with --resume only the "
+        "reports are written again",
+    )  # fmt: skip
     grade.add_argument(
         "--resume", action="store_true",
         help="keep the results already in OUT for submissions whose content has not changed",
@@ -758,12 +770,27 @@ def _grade(args: argparse.Namespace) -> int:
     for flag, value in (("--json", args.json), ("--csv", args.csv)):
         if value:
             _check_output(flag, Path(value))
+    from .grading import canvas, marks
+
     roster = Path(args.roster) if args.roster else None
     if roster is not None:
         try:
-            submissions.read_roster(roster)
-        except (OSError, submissions.RosterError) as err:
+            if canvas.is_gradebook(roster):
+                book = canvas.read(roster)
+                if exercise is not None:
+                    book.column_for(exercise, args.canvas_column)
+            else:
+                submissions.read_roster(roster)
+        except (OSError, submissions.RosterError, canvas.CanvasError) as err:
             raise UsageError(f"--roster: {err}") from None
+    elif args.canvas_column:
+        raise UsageError("--canvas-column needs --roster with a Canvas gradebook export")
+    marks_file = Path(args.marks) if args.marks else None
+    if marks_file is not None:
+        try:
+            marks.read(marks_file)
+        except marks.MarksError as err:
+            raise UsageError(f"--marks: {err}") from None
     if not submissions.find(args.submissions):
         raise UsageError(f"no notebooks (*.ipynb) in {', '.join(args.submissions)}")
 
@@ -776,10 +803,14 @@ def _grade(args: argparse.Namespace) -> int:
         args.submissions, out, options, jobs=int(jobs), roster=roster, resume=args.resume,
         json_path=Path(args.json) if args.json else None,
         csv_path=Path(args.csv) if args.csv else None, progress=progress,
+        marks_file=marks_file, canvas_column=args.canvas_column,
     )  # fmt: skip
     print(reports.class_table(subs))
-    print(f"graded {len(subs)} in {written['seconds']:.1f} s; wrote "
-          f"{written['feedback']}/, {written['csv']}, {written['json']}, {written['canvas']}")  # fmt: skip
+    for warning in written["warnings"]:
+        print(f"raytrace: warning: --marks: {warning}", file=sys.stderr)
+    files = [f"{written['feedback']}/", str(written["csv"]), str(written["json"])]
+    files += [str(written[k]) for k in ("marks", "canvas") if k in written and written[k].exists()]
+    print(f"graded {len(subs)} in {written['seconds']:.1f} s; wrote {', '.join(files)}")
     return 1 if any(s.status == "error" for s in subs) else 0
 
 

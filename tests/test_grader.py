@@ -105,8 +105,6 @@ def test_a_grader_side_failure_is_retried_then_reported_never_a_zero(tmp_path):
     assert "tried 3 times" in sub.notes[0]
     row = next(csv.DictReader(io.StringIO(reports.summary_csv([sub]))))
     assert row["status"] == "error" and row["score"] == ""  # blank, not 0
-    canvas = list(csv.reader(io.StringIO(reports.canvas_csv([sub]))))
-    assert canvas[1][1] == ""
     assert "Kernel didn't respond" not in reports.summary_csv([sub])  # no kernel log noise
 
 
@@ -383,7 +381,7 @@ def test_nothing_a_student_wrote_can_act_on_the_reader_of_a_report(tmp_path):
     subs, written = batch.grade_folder([str(path)], out, options("honest-zero", exercise="01"))
     sub = subs[0]
     texts = {p.name: p.read_text() for p in (out / "feedback").iterdir()}
-    texts.update({k: Path(written[k]).read_text() for k in ("csv", "json", "canvas")})
+    texts.update({k: Path(written[k]).read_text() for k in ("csv", "json", "marks")})
     texts["gradescope"] = json.dumps(reports.gradescope_results(sub))
     texts["table"] = reports.class_table(subs)
     for label, text in texts.items():
@@ -394,8 +392,8 @@ def test_nothing_a_student_wrote_can_act_on_the_reader_of_a_report(tmp_path):
     rows = list(csv.reader(io.StringIO(texts["csv"])))
     assert rows[0].count("answer:why-v-is-unit") == 1 and len(rows[0]) < 30  # no invented ids
     assert rows[1][0].startswith("'=")  # the student's file name stays text in a spreadsheet
-    canvas = list(csv.reader(io.StringIO(texts["canvas"])))
-    assert canvas[1][0].startswith("'=")
+    marks_rows = list(csv.reader(io.StringIO(texts["marks"])))
+    assert marks_rows[1][0].startswith("'=") and marks_rows[1][-1].startswith("'=")
     assert len(texts["csv"]) < 50_000
 
 
@@ -431,7 +429,7 @@ def test_a_malformed_notebook_is_refused_and_the_class_summaries_are_still_writt
         assert by[name].status == "refused" and by[name].score == 0, name
         assert by[name].notes[0].startswith("not graded: "), by[name].notes
     assert by["fine"].status == by["odd-outputs"].status == "graded"
-    for key in ("csv", "json", "canvas"):
+    for key in ("csv", "json"):
         assert Path(written[key]).exists()
     rows = {r["submission"]: r for r in csv.DictReader(io.StringIO(Path(written["csv"]).read_text()))}
     assert rows["cell-is-a-string.ipynb"]["score"] == "0"  # the student's zero, with its note
@@ -453,12 +451,6 @@ def test_gradescope_mode_writes_a_zero_for_what_the_student_broke_and_nothing_fo
     (source / "hw.ipynb").write_bytes(student_notebook())
     sub = batch.grade_gradescope(source, results, options("never-starts", exercise="01"))
     assert sub.status == "error" and not results.exists()  # a stale file is not left either
-
-
-def test_canvas_csv_has_the_student_the_total_and_each_maximum_in_its_header():
-    rows = list(csv.reader(io.StringIO(reports.canvas_csv([_graded_sub()]))))
-    assert rows[0][0] == "Student ID" and rows[0][1] == "Total (12)"
-    assert rows[0][2].startswith("camera_basis (") and rows[1][0] == "jane"
 
 
 def test_results_are_written_as_each_submission_finishes_and_resume_keeps_them(tmp_path):

@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from . import grader, reports, sandbox, submissions
+from . import canvas, grader, marks, reports, sandbox, submissions
 from .kernel.limits import not_dumpable
 
 
@@ -41,18 +41,38 @@ def grade_folder(
     json_path: Path | None = None,
     csv_path: Path | None = None,
     progress=None,
+    marks_file: Path | None = None,
+    canvas_column: str | None = None,
 ) -> tuple[list[grader.Submission], dict]:
+    """Grade ``paths`` into ``out_dir``. ``roster`` is a Canvas gradebook export (then that file
+    comes back under ``out_dir`` with the assignment's column filled: ``canvas.py``) or a
+    ``pattern,student_id`` CSV; ``marks_file`` holds the written answers' marks (``marks.py``).
+    Raises ``canvas.CanvasError`` or ``marks.MarksError`` before grading anything when one of
+    those files cannot be used."""
     not_dumpable()  # no submission's process may read this one's memory or pipes
     entries = submissions.find(paths)
-    rows = submissions.read_roster(roster) if roster else None
-    students = []
+    book = canvas.read(roster) if roster and canvas.is_gradebook(roster) else None
+    rows = submissions.read_roster(roster) if roster and book is None else None
+    marked = marks.read(marks_file) if marks_file else {}
+    if book is not None and options.exercise is not None:
+        book.column_for(options.exercise, canvas_column)  # a column that cannot be chosen: now
+    students, users = [], []
+    known = book.ids() if book is not None else {}
     for entry in entries:
-        student = submissions.student_of(entry, rows)
+        if book is not None:
+            user = canvas.user_id_of(entry.name, set(known))
+            student = f"{known[user][0]} ({user})" if user else None
+        else:
+            user, student = None, submissions.student_of(entry, rows)
+        users.append(user)
         students.append(student if student is not None else f"unknown:{entry.name}")
     recorder = reports.Recorder(out_dir, students, gradescope=gradescope)
     done = recorder.load() if resume else None
 
     def on_result(index, count, total, sub):
+        if sub.student.startswith("unknown:") and "not on the roster" not in sub.notes:
+            sub.notes.append("not on the roster")
+        sub.marks = {a: marked[(sub.name, a)] for a in sub.answers if (sub.name, a) in marked}
         recorder.add(index, sub)
         if progress:
             progress(count, total, sub)
@@ -60,12 +80,33 @@ def grade_folder(
     t0 = time.perf_counter()
     subs = grader.grade_all(entries, options, students=students, jobs=jobs, done=done,
                             on_result=on_result)  # fmt: skip
-    for sub in subs:
-        if sub.student.startswith("unknown:"):
-            sub.notes.append("not on the roster")
+    warnings = marks.apply(subs, marked)
+    scores = _latest_per_student(subs, users, entries) if book is not None else {}
     written = recorder.finish(subs, versions(), json_path, csv_path)
+    written["warnings"] = warnings
+    if book is not None:
+        exercises = {s.exercise for s in subs if s.exercise}
+        exercise = options.exercise or (exercises.pop() if len(exercises) == 1 else None)
+        written["canvas"] = canvas.write(book, book.column_for(exercise, canvas_column), scores,
+                                         out_dir)  # fmt: skip
     written["seconds"] = time.perf_counter() - t0
     return subs, written
+
+
+def _latest_per_student(subs, users, entries) -> dict[str, float | None]:
+    """Each Canvas student's total for the gradebook: their latest file (the highest Canvas
+    file id) counts, and the others are noted; a grader failure is empty, never a zero."""
+    latest: dict[str, tuple[int, grader.Submission]] = {}
+    for sub, user, entry in zip(subs, users, entries):
+        if user is None:
+            continue
+        file_id = canvas.file_id_of(entry.name)
+        if user not in latest or file_id > latest[user][0]:
+            latest[user] = (file_id, sub)
+    for sub, user in zip(subs, users):
+        if user is not None and latest[user][1] is not sub:
+            sub.notes.append("superseded by a later file of the same student (not in the Canvas file)")
+    return {user: (sub.total if sub.earned else None) for user, (_, sub) in latest.items()}
 
 
 def grade_gradescope(

@@ -14,6 +14,7 @@ reported as ``not graded: REASON`` with status ``error``, never as the student's
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import queue
@@ -81,6 +82,22 @@ class Submission:
     sha256: str = ""
     path: str = ""
     log: str = ""  # why the grader failed, from its worker's log (summary.json only)
+    marks: dict[str, dict] = dataclasses.field(default_factory=dict)  # written answers' marks
+
+    @property
+    def earned(self) -> bool:
+        """True when the score is the student's to have: graded, or refused (nothing gradable
+        was handed in). A grader failure has no score at all."""
+        return self.status in ("graded", "refused")
+
+    @property
+    def total(self) -> float:
+        """The checks' points and the written answers' marks."""
+        return self.score + sum(m["points"] for m in self.marks.values())
+
+    @property
+    def total_max(self) -> float:
+        return self.max_score + sum(m["max_points"] for m in self.marks.values())
 
     def to_dict(self) -> dict:
         """Everything but the absolute path: reports name a submission relative to its folder."""
@@ -464,4 +481,7 @@ def _previous(entry, options, done) -> Submission | None:
     except (submissions.Refused, submissions.GraderError):
         return None
     sub = done.get(resume_key(submissions.digest(data), exercise))
-    return sub if sub is not None and sub.status == "graded" else None
+    if sub is None or sub.status != "graded":
+        return None
+    # A copy: two students may hand in the same bytes, and each gets a result of their own.
+    return Submission.from_dict(copy.deepcopy(sub.to_dict()))

@@ -2,11 +2,17 @@
 
 Everything is written atomically as each submission finishes (``Recorder``), so a batch that is
 stopped keeps what it graded, and ``--resume`` reads ``results.jsonl`` back. Paths in every
-report are relative to the submissions folder; feedback files are named by student id.
+report are relative to the submissions folder; feedback files are named by the student (the
+roster's id, else the submission's path). Every string a student wrote is cleaned first
+(``sanitize.py``), and every spreadsheet cell is kept text.
 
-* ``feedback/<student>.txt``: the check cells' own text, the written answers, the grader's notes;
-* ``summary.csv`` / ``summary.json``: per submission the status, score and each question;
-* ``canvas.csv``: student id, total and each question, the maximum in each header;
+* ``feedback/<student>.txt``: the check cells' own text, the written answers with their marks,
+  the grader's notes;
+* ``summary.csv`` / ``summary.json``: per submission the status, score, each question, the
+  written answers and their marks, the total;
+* ``marks.csv``: the written answers to mark (``marks.py``), written once, never overwritten;
+* with a Canvas gradebook export as the roster, that file back with the assignment's column
+  filled (``canvas.py``);
 * ``gradescope/<student>/results.json``: Gradescope's autograder results format.
 """
 
@@ -20,6 +26,7 @@ import threading
 from pathlib import Path
 
 from ..files import write_atomic
+from . import marks
 from .core import feedback, hidden_symptoms
 from .grader import Submission, resume_key
 from .registry import ANSWERS, EXERCISES
@@ -28,14 +35,18 @@ from .submissions import file_names
 
 
 def feedback_text(sub: Submission, *, hidden: bool = True) -> str:
-    """What one student gets: the same feedback as the check cells, then the grader's notes.
-    ``hidden=False`` leaves the hidden checks out (Gradescope's visible output)."""
+    """What one student gets: the same feedback as the check cells, the written answers with
+    their marks, then the grader's notes. ``hidden=False`` leaves the hidden checks out
+    (Gradescope's visible output)."""
+    marked = sum(m["points"] for m in sub.marks.values())
+    marked_max = sum(m["max_points"] for m in sub.marks.values())
     if sub.status == "graded":
-        score = sub.score if hidden else _visible_points(sub)
-        best = sub.max_score if hidden else _visible_points(sub, best=True)
-        head = f"{sub.name}: {score} / {best} points ({sub.exercise})"
+        score = (sub.score if hidden else _visible_points(sub)) + marked
+        best = (sub.max_score if hidden else _visible_points(sub, best=True)) + marked_max
+        head = f"{sub.name}: {_num(score)} / {_num(best)} points ({sub.exercise})"
     elif sub.status == "refused":
-        head = f"{sub.name}: 0 / {sub.max_score} points, not graded ({sub.exercise or 'exercise unknown'})"
+        head = (f"{sub.name}: {_num(marked)} / {_num(sub.max_score + marked_max)} points, not "
+                f"graded ({sub.exercise or 'exercise unknown'})")  # fmt: skip
     else:
         head = f"{sub.name}: not graded ({sub.exercise or 'exercise unknown'})"
     lines = [head, ""]
@@ -46,6 +57,12 @@ def feedback_text(sub: Submission, *, hidden: bool = True) -> str:
         for key, text in sub.answers.items():
             body = (text or "(no answer)").replace("\n", "\n      ")
             lines.append(f"  [{key}] {body}")
+            mark = sub.marks.get(key)
+            if mark is None:
+                lines.append("      mark: not marked yet")
+            else:
+                comment = f": {mark['comment']}" if mark["comment"] else ""
+                lines.append(f"      mark: {_num(mark['points'])} / {_num(mark['max_points'])}{comment}")
         lines.append("")
     if sub.cell_errors:
         lines.append("Cells that failed:")
@@ -64,10 +81,14 @@ def _visible_points(sub: Submission, best: bool = False) -> int:
     return sum(c[key] for q in sub.questions for c in q["checks"])
 
 
-def _shown_score(sub: Submission):
-    """The score a report shows: the points of a graded or refused submission (a refusal is the
-    student's: nothing gradable was handed in), empty for a grader failure, never a 0."""
-    return sub.score if sub.status in ("graded", "refused") else ""
+def _num(x) -> str:
+    return str(int(x)) if float(x).is_integer() else f"{x:.2f}"
+
+
+def _shown(sub: Submission, value):
+    """A score as a report shows it: the points of a graded or refused submission (a refusal is
+    the student's: nothing gradable was handed in), empty for a grader failure, never a 0."""
+    return value if sub.earned else ""
 
 
 def _question_columns(subs: list[Submission]) -> list[tuple[str, int]]:
@@ -89,13 +110,18 @@ def summary_csv(subs: list[Submission]) -> str:
     out = io.StringIO()
     writer = _writer(out)
     writer.writerow(["student", "submission", "exercise", "status", "score", "max_score",
-                     *(q for q, _ in questions), *(f"answer:{a}" for a in answers), "notes"])  # fmt: skip
+                     "written", "total", "max_total", *(q for q, _ in questions),
+                     *(f"answer:{a}" for a in answers), *(f"mark:{a}" for a in answers),
+                     "notes"])  # fmt: skip
     for s in subs:
         points = {q["question"]: q["points"] for q in s.questions}
         refused = s.status == "refused"
-        writer.writerow([s.student, s.name, s.exercise or "", s.status, _shown_score(s), s.max_score,
+        marks = {a: m["points"] for a, m in s.marks.items()}
+        writer.writerow([s.student, s.name, s.exercise or "", s.status, _shown(s, s.score), s.max_score,
+                         _shown(s, sum(marks.values())), _shown(s, s.total), s.total_max,
                          *(points.get(q, 0 if refused else "") for q, _ in questions),
-                         *(s.answers.get(a, "") for a in answers), "; ".join(s.notes)])  # fmt: skip
+                         *(s.answers.get(a, "") for a in answers),
+                         *(marks.get(a, "") for a in answers), "; ".join(s.notes)])  # fmt: skip
     return out.getvalue()
 
 
@@ -107,22 +133,6 @@ class _writer:
 
     def writerow(self, row):
         self._csv.writerow([spreadsheet_cell(v) for v in row])
-
-
-def canvas_csv(subs: list[Submission]) -> str:
-    """Student id, total and each question, each header with its maximum (``total (12)``).
-    A submission that was not graded has empty cells, never a zero."""
-    questions = _question_columns(subs)
-    best = max((s.max_score for s in subs), default=0)
-    out = io.StringIO()
-    writer = _writer(out)
-    writer.writerow(["Student ID", f"Total ({best})", *(f"{q} ({m})" for q, m in questions)])
-    for s in subs:
-        points = {q["question"]: q["points"] for q in s.questions}
-        shown = s.status in ("graded", "refused")
-        writer.writerow([s.student, _shown_score(s),
-                         *((points.get(q, 0) if shown else "") for q, _ in questions)])  # fmt: skip
-    return out.getvalue()
 
 
 def summary_json(subs: list[Submission], versions: dict | None = None) -> str:
@@ -155,8 +165,16 @@ def gradescope_results(sub: Submission) -> dict:
                 ),
                 "visibility": "after_published",
             })  # fmt: skip
+    for answer, mark in sub.marks.items():
+        tests.append({
+            "name": f"written answer: {answer}",
+            "score": mark["points"],
+            "max_score": mark["max_points"],
+            "output": mark["comment"],
+            "visibility": "visible",
+        })  # fmt: skip
     return {
-        "score": sub.score if sub.status in ("graded", "refused") else 0,
+        "score": sub.total if sub.earned else 0,
         "execution_time": round(sub.seconds, 2),
         "output": feedback_text(sub, hidden=False),
         "output_format": "text",
@@ -214,10 +232,12 @@ class Recorder:
         for key, path, text in (
             ("csv", csv_path or self.out / "summary.csv", summary_csv(subs)),
             ("json", json_path or self.out / "summary.json", summary_json(subs, versions)),
-            ("canvas", self.out / "canvas.csv", canvas_csv(subs)),
         ):
             write_atomic(Path(path), text.encode())
             written[key] = Path(path)
+        written["marks"] = self.out / "marks.csv"
+        if not written["marks"].exists() and any(s.answers for s in subs):  # the instructor's
+            write_atomic(written["marks"], marks.template(subs).encode())
         return written
 
 
@@ -225,7 +245,7 @@ def class_table(subs: list[Submission]) -> str:
     width = min(max([len(s.student) for s in subs] + [10]), 40)
     lines = [f"{'student':<{width}}  score  notes"]
     for s in subs:
-        score = f"{s.score:>2}/{s.max_score:<2}" if s.status == "graded" else s.status.upper()
+        score = f"{_num(s.total):>2}/{_num(s.total_max):<2}" if s.status == "graded" else s.status.upper()
         lines.append(f"{s.student[:width]:<{width}}  {score:<5}  {'; '.join(s.notes)[:70]}")
     graded = [s for s in subs if s.status == "graded" and s.max_score]
     if graded:
@@ -237,5 +257,5 @@ def class_table(subs: list[Submission]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["EXERCISES", "Recorder", "canvas_csv", "class_table", "feedback_text",
-           "gradescope_results", "summary_csv", "summary_json"]  # fmt: skip
+__all__ = ["EXERCISES", "Recorder", "class_table", "feedback_text", "gradescope_results",
+           "summary_csv", "summary_json"]  # fmt: skip
