@@ -56,7 +56,7 @@ def read(text: str, known_users: set[str], known_assignments: set[str]) -> dict[
     for row in rows[1:]:
         if "Points Possible" in row[0]:
             continue
-        if all(re.fullmatch(r"\s*(Muted|Manual Posting.*)?\s*", c, re.I) for c in row if c):
+        if all(re.fullmatch(r"\s*(Muted|Manual Posting.*)?\s*", c, re.IGNORECASE) for c in row if c):
             continue
         user = row[1].strip()
         if user not in known_users:
