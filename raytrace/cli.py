@@ -158,6 +158,7 @@ def _build_parser() -> tuple[_Parser, dict[str, _Parser]]:
         _add_stress_parser(commands),
         _add_grade_parser(commands),
         _add_exercises_parser(commands),
+        _add_kit_parser(commands),
     ]
     return parser, {p.prog.split()[-1]: p for p in built}
 
@@ -264,12 +265,41 @@ def _add_exercises_parser(commands) -> _Parser:
         "solutions replaced by `raise NotImplementedError()`, outputs cleared. --check only "
         "reports stale notebooks (exit status 1); --solutions DIR also writes the solved ones.",
     )
-    ex.add_argument("--source", metavar="DIR", default="exercises/source", help="sources")
-    ex.add_argument("--out", metavar="DIR", default="exercises", help="student notebooks")
+    ex.add_argument("--source", metavar="DIR", default="exercises/source",
+                    help="the exercise sources, with their solutions (exercises/source)")  # fmt: skip
+    ex.add_argument("--out", metavar="DIR", default="exercises",
+                    help="where the student notebooks go (exercises; made if missing)")  # fmt: skip
+    ex.add_argument(
+        "--install-source", metavar="SPEC",
+        help="what each notebook's setup cell installs raytrace from where it is missing (Colab): "
+        "anything pip installs, e.g. your course's repository (git+https://...) or a wheel's URL",
+    )  # fmt: skip
     ex.add_argument("--solutions", metavar="DIR", help="also write the solution notebooks here")
     ex.add_argument("--check", action="store_true", help="only check that they are up to date")
     ex.set_defaults(func=_exercises)
     return ex
+
+
+def _add_kit_parser(commands) -> _Parser:
+    kit = commands.add_parser(
+        "gradescope-kit",
+        allow_abbrev=False,
+        help="the zip a Gradescope assignment uploads: setup.sh, run_autograder, the pin, a wheel",
+        description="Write KIT.zip for exercise NN: setup.sh (a Python raytrace supports, a venv, "
+        "this raytrace as a wheel under the course pin), run_autograder (grades the submission "
+        "with the sandbox the container allows) and the course pin. The wheel holds no exercise "
+        "sources, so the image holds no solution.",
+    )
+    kit.add_argument("exercise", metavar="NN", help="the exercise (01..07)")
+    kit.add_argument("--out", metavar="KIT.zip", required=True, help="the zip to write")
+    kit.add_argument("--timeout", metavar="SECONDS", default="60",
+                     help="CPU seconds each cell and call may use (60)")  # fmt: skip
+    kit.add_argument(
+        "--submission-timeout", metavar="SECONDS", default="540",
+        help="the most one submission may take (540: inside Gradescope's default 600)",
+    )  # fmt: skip
+    kit.set_defaults(func=_kit)
+    return kit
 
 
 def _add_bench_parser(commands) -> _Parser:
@@ -817,15 +847,23 @@ def _grade(args: argparse.Namespace) -> int:
 def _exercises(args: argparse.Namespace) -> int:
     from .grading import notebooks
 
+    source, out, install = Path(args.source), Path(args.out), args.install_source
+    if not source.is_dir() or not any(source.glob("*.py")):
+        raise UsageError(
+            f"--source: no exercise sources (*.py) in {str(source)!r}: an installed raytrace "
+            "carries none (they hold the solutions); pass --source DIR, your course's "
+            "exercises/source"
+        )
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} is not a folder")
     try:
-        built = notebooks.build(Path(args.source), Path(args.out))
-        stale = notebooks.stale(Path(args.source), Path(args.out))
+        built = notebooks.build(source, out, install=install)
+        stale = notebooks.stale(source, out, install=install)
         if args.check:
             for path in stale:
                 print(f"stale: {path} (run: raytrace exercises)")
             return 1 if stale else 0
-        if not Path(args.out).is_dir():
-            raise UsageError(f"--out: folder {args.out!r} does not exist")
+        out.mkdir(parents=True, exist_ok=True)
         for path, text in built.items():
             if path in stale:
                 write_atomic(path, text.encode())
@@ -833,12 +871,35 @@ def _exercises(args: argparse.Namespace) -> int:
         if args.solutions:
             folder = Path(args.solutions)
             folder.mkdir(parents=True, exist_ok=True)
-            for path, text in notebooks.build(Path(args.source), folder, solution=True).items():
+            for path, text in notebooks.build(source, folder, solution=True, install=install).items():
                 write_atomic(path, text.encode())
                 print(f"wrote {path}")
     except notebooks.SourceError as err:
         raise UsageError(str(err)) from None
-    print(f"{len(built)} student notebooks up to date in {args.out}")
+    where = f", installing raytrace from {install}" if install else ""
+    print(f"{len(built)} student notebooks up to date in {out}{where}")
+    return 0
+
+
+def _kit(args: argparse.Namespace) -> int:
+    from .grading import kit, registry
+
+    try:
+        exercise = registry.exercise(args.exercise)[0].exercise
+    except KeyError as err:
+        raise UsageError(f"exercise: {err.args[0]}") from None
+    timeout = _flag_float("--timeout", args.timeout)
+    budget = _flag_float("--submission-timeout", args.submission_timeout)
+    if not timeout > 0 or not budget >= timeout:
+        raise UsageError("--submission-timeout: expected at least --timeout, and --timeout > 0")
+    out = Path(args.out)
+    if out.suffix != ".zip":
+        raise UsageError(f"--out: expected a .zip file, got {args.out!r}")
+    if not out.parent.is_dir():
+        raise UsageError(f"--out: folder {str(out.parent)!r} does not exist")
+    kit.build(exercise, out, timeout=timeout, budget=budget)
+    print(f"wrote {out}: upload it as the autograder of {exercise} (setup.sh, run_autograder, "
+          "course.txt and the raytrace wheel at its top)")
     return 0
 
 

@@ -3,13 +3,15 @@
 "The same key gives the same image" holds for one set of library versions: JAX's random streams
 and XLA's arithmetic have changed between releases. A course therefore pins one set, shipped as
 ``raytrace/constraints/course.txt`` (install with ``pip install -c`` that file). ``pinned()``
-reads it, ``installed()`` says what this Python has, and ``check_pinned()`` warns, naming each
-package whose version differs, so a notebook or a grader can say so before anyone compares
-images.
+reads it, ``installed()`` says what is on disk, ``loaded()`` what this running Python has
+imported (after a ``pip install`` in a notebook the two differ until the kernel restarts), and
+``check_pinned()`` warns, naming each package whose version differs, so a notebook or a grader
+can say so before anyone compares images.
 """
 
 from __future__ import annotations
 
+import sys
 import warnings
 from importlib import metadata, resources
 
@@ -36,8 +38,13 @@ def pinned() -> dict[str, str]:
     return out
 
 
+# The module each pinned distribution is imported as (where the two names differ).
+MODULES = {"pillow": "PIL"}
+
+
 def installed(names=None) -> dict[str, str | None]:
-    """``{package: installed version or None}`` for ``names`` (default: the pinned ones)."""
+    """``{package: installed version or None}`` for ``names`` (default: the pinned ones), as on
+    disk: what the next Python to start would import."""
     out = {}
     for name in pinned() if names is None else names:
         try:
@@ -47,23 +54,41 @@ def installed(names=None) -> dict[str, str | None]:
     return out
 
 
+def loaded(names=None) -> dict[str, str | None]:
+    """``{package: the version this running Python has imported, or None if not imported}``.
+    After a ``pip install`` in a running notebook the two can differ: the old version stays in
+    memory until the kernel restarts."""
+    out = {}
+    for name in pinned() if names is None else names:
+        module = sys.modules.get(MODULES.get(name, name))
+        out[name] = getattr(module, "__version__", None) if module is not None else None
+    return out
+
+
 def check_pinned(warn: bool = True) -> dict[str, tuple[str, str | None]]:
-    """``{package: (pinned, installed)}`` for every package whose installed version is not the
-    pinned one (empty when all agree); with ``warn``, also one ``UserWarning`` naming them."""
-    pin, have = pinned(), installed()
-    differ = {name: (pin[name], have[name]) for name in pin if have[name] != pin[name]}
+    """``{package: (pinned, the version in use)}`` for every package whose installed version,
+    or the version this running Python has loaded, is not the pinned one (empty when all
+    agree); with ``warn``, also one ``UserWarning`` naming them and the command that fixes it."""
+    pin, have, running = pinned(), installed(), loaded()
+    differ = {}
+    for name, want in pin.items():
+        got = running[name] or have[name]
+        if have[name] != want or (running[name] is not None and running[name] != want):
+            differ[name] = (want, got)
     if differ and warn:
         listed = ", ".join(
             f"{name} {got or 'missing'} (course pin {want})" for name, (want, got) in differ.items()
         )
+        restart = any(running[n] is not None and running[n] != have[n] for n in differ)
         warnings.warn(
             f"raytrace: versions differ from the course pin: {listed}; images for the same key "
-            "may differ from the course's. Install with: pip install -c "
-            "raytrace/constraints/course.txt",
+            f"may differ from the course's. Install them with: pip install -c {pin_file()} "
+            + " ".join(f"{n}=={v}" for n, v in pin.items())
+            + (" (then restart the kernel: this one has other versions loaded)" if restart else ""),
             UserWarning,
             stacklevel=2,
         )
     return differ
 
 
-__all__ = ["check_pinned", "installed", "pinned"]
+__all__ = ["check_pinned", "installed", "loaded", "pinned"]

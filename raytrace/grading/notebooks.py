@@ -16,31 +16,73 @@ import re
 from pathlib import Path
 
 BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
-# Where a notebook opened without raytrace (Colab, a fresh Jupyter) installs it from: the course's
-# copy of this repository. Change it here and rebuild (``raytrace exercises``) for your course.
-INSTALL_SOURCE = "git+https://github.com/raytrace-course/raytrace"
-SETUP = f"""\
-# Setup. In Colab, or any Python without raytrace, this installs it with the course's pinned
-# versions (a minute, once); elsewhere it only checks them. Run it first.
-import importlib.util
-import pathlib
-import subprocess
-import sys
+# The setup cell, the first code cell of every notebook. It must not import JAX (nor raytrace,
+# which imports JAX) before the course's versions are installed: a module imported at one
+# version stays in memory at that version until the kernel restarts.
+SETUP = """\
+# Setup: run this cell first. Where raytrace is missing (Colab, a fresh Jupyter) it installs the
+# course's raytrace and the versions the course pins (a minute, once), and makes sure this
+# running kernel uses them: if it had other versions loaded, it restarts once.
+import importlib.metadata, importlib.util, os, pathlib, subprocess, sys
 
-if importlib.util.find_spec("raytrace") is None:
+INSTALL = {install!r}  # where the course installs raytrace from (raytrace exercises --install-source)
+MODULES = {{"pillow": "PIL"}}  # pinned packages imported under another name
+
+
+def course_pin():
+    spec = importlib.util.find_spec("raytrace")  # found, not imported: importing loads JAX
+    path = pathlib.Path(spec.origin).parent / "constraints" / "course.txt"
+    pairs = (line.split("#")[0].strip().split("==") for line in path.read_text().splitlines())
+    return {{p[0].strip().lower(): p[1].strip() for p in pairs if len(p) == 2}}
+
+
+def on_disk(name):
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def pip_install(*what):
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", *what], check=True)
+    importlib.invalidate_caches()
+
+
+colab = "google.colab" in sys.modules
+fresh = importlib.util.find_spec("raytrace") is None
+if fresh:
     here = pathlib.Path.cwd()
-    checkout = next((p for p in (here, *here.parents) if (p / "raytrace" / "__init__.py").exists()), None)
-    source = str(checkout) if checkout else "{INSTALL_SOURCE}"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", source], check=True)
-    importlib.invalidate_caches()  # let this running kernel find what pip just installed
+    checkout = next((p for p in (here, *here.parents) if (p / "pyproject.toml").exists()
+                     and (p / "raytrace" / "__init__.py").exists()), None)
+    source = str(checkout) if checkout else INSTALL
+    if not source:
+        raise RuntimeError("raytrace is not installed, and this notebook names nowhere to install it "
+                           "from: ask your instructor for the course's copy of the notebooks")
+    if "://" not in source and not source.startswith("git+"):
+        source = pathlib.Path(source).resolve().as_uri()
+    pip_install(f"raytrace[notebook] @ {{source}}")
+pin = course_pin()
+if any(on_disk(name) != version for name, version in pin.items()) and (fresh or colab):
+    pip_install(*(f"{{name}}=={{version}}" for name, version in pin.items()))
+stale = {{name: getattr(sys.modules[MODULES.get(name, name)], "__version__", "?")
+         for name in pin if MODULES.get(name, name) in sys.modules}}
+stale = {{name: v for name, v in stale.items() if v != pin[name]}}
+if stale:
+    print("Restarting the kernel: it has " + ", ".join(f"{{n}} {{v}}" for n, v in stale.items())
+          + " loaded, the course uses " + ", ".join(f"{{n}} {{pin[n]}}" for n in stale)
+          + ". When it is back, run this cell again.")
+    try:
+        get_ipython().kernel.do_shutdown(True)  # noqa: F821 - Jupyter's; Colab restarts the runtime
+    except (NameError, AttributeError):
+        os._exit(0)
+else:
+    if colab:  # rt.interactive's sliders are widgets: Colab draws them only when asked to
+        from google.colab import output
+
+        output.enable_custom_widget_manager()
     import raytrace.versions
 
-    pin = raytrace.versions.pin_file()
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "-c", str(pin),
-                    *raytrace.versions.pinned()], check=True)
-import raytrace.versions
-
-raytrace.versions.check_pinned()  # warns, naming each package not at the course's version"""
+    raytrace.versions.check_pinned()  # warns, naming each package not at the course's version"""
 CELL = re.compile(r"^# %%(.*)$")
 ANSWER = re.compile(r"^\[answer\] ([a-z0-9]+(?:-[a-z0-9]+)*)$")  # a written answer's header
 STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
@@ -121,8 +163,17 @@ def has_solution(code: str) -> bool:
     return BEGIN in code
 
 
-def notebook(cells, exercise: str, solution: bool, source: str = "<source>"):
-    """An nbformat v4 notebook of ``cells`` (student or solution version)."""
+def setup_cell(install: str | None) -> str:
+    """The setup cell's code: ``install`` is what pip installs raytrace from where it is missing
+    (the course's repository, a wheel's URL or path); None names nothing (a notebook that is
+    opened where raytrace is installed, or in a checkout)."""
+    return SETUP.format(install=install)
+
+
+def notebook(cells, exercise: str, solution: bool, source: str = "<source>",
+             install: str | None = None):  # fmt: skip
+    """An nbformat v4 notebook of ``cells`` (student or solution version), its setup cell
+    installing raytrace from ``install`` where it is missing."""
     import nbformat
 
     nb = nbformat.v4.new_notebook()
@@ -131,7 +182,7 @@ def notebook(cells, exercise: str, solution: bool, source: str = "<source>"):
         "language_info": {"name": "python"},
         "raytrace": {"exercise": exercise, "version": "solution" if solution else "student"},
     }
-    cells = [cells[0], ("code", SETUP), *cells[1:]]  # the setup cell comes right after the title
+    cells = [cells[0], ("code", setup_cell(install)), *cells[1:]]  # right after the title
     for index, (kind, text) in enumerate(cells):
         cell_id = f"{exercise}-{index:02d}"
         if kind == "markdown":
@@ -184,7 +235,8 @@ def notebook_text(nb) -> str:
     return nbformat.writes(nb) + "\n"
 
 
-def build(source_dir: Path, out_dir: Path, solution: bool = False) -> dict[Path, str]:
+def build(source_dir: Path, out_dir: Path, solution: bool = False,
+          install: str | None = None) -> dict[Path, str]:  # fmt: skip
     """``{path: text}`` of every notebook built from ``source_dir/*.py`` (nothing written)."""
     sources = sorted(Path(source_dir).glob("*.py"))
     if not sources:
@@ -194,16 +246,16 @@ def build(source_dir: Path, out_dir: Path, solution: bool = False) -> dict[Path,
         cells = parse(path.read_text(encoding="utf-8"), str(path))
         if not any(kind == "code" and has_solution(text) for kind, text in cells):
             raise SourceError(f"{path}: no {BEGIN} ... {END} block")
-        nb = notebook(cells, path.stem, solution, str(path))
+        nb = notebook(cells, path.stem, solution, str(path), install)
         out[Path(out_dir) / f"{path.stem}.ipynb"] = notebook_text(nb)
     return out
 
 
-def stale(source_dir: Path, out_dir: Path) -> list[Path]:
+def stale(source_dir: Path, out_dir: Path, install: str | None = None) -> list[Path]:
     """The student notebooks in ``out_dir`` that differ from what ``source_dir`` builds."""
     return [
         path
-        for path, text in build(source_dir, out_dir).items()
+        for path, text in build(source_dir, out_dir, install=install).items()
         if not path.exists() or path.read_text(encoding="utf-8") != text
     ]
 
@@ -213,6 +265,7 @@ __all__ = [
     "build",
     "notebook",
     "parse",
+    "setup_cell",
     "solution_code",
     "stale",
     "student_code",

@@ -411,17 +411,17 @@ def lock_down(path: Path) -> None:
 
 
 def kill_user(uid: int | None, tries: int = 20) -> bool:
-    """Every process of ``uid`` killed (``kill -9 -1`` run as that user, until none is left:
-    a process that forks while it is killed is caught on the next round). True when none is
-    left."""
+    """Every process of ``uid`` killed (``kill(-1, SIGKILL)`` run as that user, until none is
+    left: a process that forks while it is killed is caught on the next round). True when none
+    is left."""
     if uid is None:
         return True
-    kill = _tool("kill") or "/bin/kill"
+    kill = "import os, signal\ntry:\n    os.kill(-1, signal.SIGKILL)\nexcept OSError:\n    pass"
     for _ in range(tries):
         if not owned_by(uid):
             return True
-        subprocess.run([kill, "-9", "-1"], user=uid, group=uid, extra_groups=[], check=False,
-                       capture_output=True)  # fmt: skip
+        subprocess.run([sys.executable, "-I", "-c", kill], user=uid, group=uid, extra_groups=[],
+                       check=False, capture_output=True, cwd="/")  # fmt: skip
         time.sleep(0.05)
     return not owned_by(uid)
 
