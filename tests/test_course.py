@@ -84,6 +84,7 @@ def test_the_setup_cell_installs_the_pin_before_jax_and_restarts_a_kernel_that_l
     restart = [line for line in first if line.startswith("Restarting the kernel")]
     assert len(restart) == 1 and f"jax 0.4.33 loaded, the course uses jax {pin['jax']}" in restart[0]
     assert again_events == ["widgets"]
+    assert not any(line.startswith("Restarting") for line in again)
 
 
 def test_handouts_are_built_from_sources_outside_the_package_with_the_course_s_install_source(
