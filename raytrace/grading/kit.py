@@ -3,11 +3,12 @@
 The zip holds, at its top as Gradescope requires:
 
 * ``setup.sh``: run once, as root, when Gradescope builds the image. It finds a Python that
-  raytrace supports (3.11 or newer), else installs one from the image's own packages (Ubuntu
-  22.04 ships 3.10 as ``python3``, with ``python3.11`` beside it; 24.04 ships 3.12), makes a
-  venv in ``/opt/raytrace-venv``, installs the wheel with the ``grade`` extra under the course
-  pin (so the grades' random streams are the notebooks'), and makes the grader's package and
-  the kit unreadable to other users (uid mode runs each submission as one);
+  raytrace supports (3.11 or newer), else installs ``python3.12`` or ``python3.11`` and its
+  venv module from the image's own apt sources, makes a venv in ``/opt/raytrace-venv``,
+  installs the wheel with the ``grade`` extra under the course pin (so the grades' random
+  streams are the notebooks'), and makes the grader's package and the kit unreadable to other
+  users (uid mode runs each submission as one). ``tests/course/gradescope_kit.py`` runs it in
+  a minimal Debian 12 root filesystem, which has no Python until it installs one;
 * ``run_autograder``: grades ``/autograder/submission`` into ``/autograder/results`` with the
   defences of ``sandbox.py`` (a namespace where the container allows one, else a user of its
   own), under a time budget that fits Gradescope's limit;
