@@ -118,7 +118,7 @@ def grade(folder: Path, out: Path, args, pythonpath: str | None = None):
         print(result.stderr, file=sys.stderr)
         raise SystemExit(result.returncode)
     data = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    return seconds, [s["seconds"] for s in data["submissions"]], result.stdout
+    return seconds, {s["name"]: s["seconds"] for s in data["submissions"]}, result.stdout
 
 
 def main() -> int:
@@ -138,15 +138,16 @@ def main() -> int:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree),
                             args.baseline], check=True, capture_output=True)  # fmt: skip
             runs = [(f"baseline {args.baseline}", str(tree)), *runs]
-        walls = {}
+        walls, each = {}, {}
         try:
             for label, path in runs:
                 seconds, per, stdout = grade(folder, Path(tmp) / f"out-{len(walls)}", args, path)
-                walls[label] = seconds
+                walls[label], each[label] = seconds, per
                 print(f"== {label}\n{stdout}")
                 print(f"{label}: {count} submissions graded in {seconds:.1f} s wall with --jobs "
                       f"{args.jobs} --timeout {args.timeout} ({seconds / count:.1f} s each on "
-                      f"average; one submission takes {min(per):.1f}..{max(per):.1f} s)\n")  # fmt: skip
+                      f"average; one submission takes {min(per.values()):.1f}.."
+                      f"{max(per.values()):.1f} s)\n")  # fmt: skip
         finally:
             if args.baseline:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
@@ -154,6 +155,13 @@ def main() -> int:
         if len(walls) == 2:
             (base, b), (_, new) = walls.items()
             print(f"wall time, this checkout / {base}: {new / b:.2f}x")
+            # Without the submissions either grader stopped at its 900 s budget (the old grader
+            # waited that long on a torn channel): the cost of grading the same honest work.
+            old_each, new_each = each.values()
+            common = [n for n in old_each if n in new_each and max(old_each[n], new_each[n]) < 800]
+            a, z = sum(old_each[n] for n in common), sum(new_each[n] for n in common)
+            print(f"seconds per submission summed over the {len(common)} that no budget cut short: "
+                  f"{z:.1f} against {a:.1f}, {z / a:.2f}x")  # fmt: skip
     return 0
 
 

@@ -27,7 +27,7 @@ from nbclient import NotebookClient
 from nbclient.exceptions import DeadKernelError
 
 ROOT = Path(__file__).resolve().parents[2]
-OLD = ["jax==0.8.0", "jaxlib==0.8.0", "numpy==1.26.4", "ipykernel", "matplotlib==3.8.4"]
+OLD = ["jax==0.8.0", "jaxlib==0.8.0", "numpy==2.1.3", "ipykernel", "matplotlib==3.9.4"]
 STARTUP = """\
 import jax, numpy  # Colab's runtime starts with its own versions imported
 import google.colab
@@ -95,7 +95,7 @@ def main() -> int:
     said = text(nb.cells[setup])
     print(said, flush=True)
     restarts = [line for line in said.splitlines() if line.startswith("Restarting the kernel")]
-    if len(restarts) != 1 or "jax 0.8.0" not in restarts[0] or "numpy 1.26.4" not in restarts[0]:
+    if len(restarts) != 1 or "jax 0.8.0" not in restarts[0] or "numpy 2.1.3" not in restarts[0]:
         failures.append(f"first run: no one-line restart naming the old versions: {said!r}")
     probe = nbformat.v4.new_code_cell("print('still the same kernel')")
     nb.cells.append(probe)
