@@ -44,8 +44,9 @@ if phase == "first":  # the runtime Colab starts with: another JAX, imported at 
         "0.4.33" if name in ("jax", "numpy") and "jax==" not in log.read_text() else on_disk(name))
 sys.executable = str(log.with_name("pip-python"))
 class Kernel:
-    def do_shutdown(self, restart):
+    def do_shutdown(self, restart):  # the cell then ends the process: say what happened first
         events.append(f"shutdown restart={restart}")
+        print(json.dumps(events), flush=True)
 shell = types.SimpleNamespace(kernel=Kernel())
 exec(compile(cell, "<setup>", "exec"), {"get_ipython": lambda: shell, "__name__": "__main__"})
 print(json.dumps(events))

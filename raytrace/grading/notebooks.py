@@ -70,11 +70,15 @@ stale = {{name: v for name, v in stale.items() if v != pin[name]}}
 if stale:
     print("Restarting the kernel: it has " + ", ".join(f"{{n}} {{v}}" for n, v in stale.items())
           + " loaded, the course uses " + ", ".join(f"{{n}} {{pin[n]}}" for n in stale)
-          + ". When it is back, run this cell again.")
+          + ". When it is back, run this cell again.", flush=True)
     try:
-        get_ipython().kernel.do_shutdown(True)  # noqa: F821 - Jupyter's; Colab restarts the runtime
+        get_ipython().kernel.do_shutdown(True)  # noqa: F821 - Jupyter's: a restart, not a crash
     except (NameError, AttributeError):
-        os._exit(0)
+        pass
+    import time
+
+    time.sleep(1)  # the line above reaches the notebook before the kernel goes
+    os._exit(0)  # Jupyter and Colab start a fresh kernel at once
 else:
     if colab:  # rt.interactive's sliders are widgets: Colab draws them only when asked to
         from google.colab import output

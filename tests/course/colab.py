@@ -91,22 +91,16 @@ def main() -> int:
         return "".join(o.get("text", "") + o.get("evalue", "") for o in cell.get("outputs", []))
 
     first = kernel()
-    first.execute_cell(nb.cells[setup], setup)
+    try:
+        first.execute_cell(nb.cells[setup], setup)
+        failures.append("first run: the kernel did not restart")
+    except DeadKernelError:  # the setup cell ended the kernel, as it should have
+        pass
     said = text(nb.cells[setup])
     print(said, flush=True)
     restarts = [line for line in said.splitlines() if line.startswith("Restarting the kernel")]
     if len(restarts) != 1 or "jax 0.8.0" not in restarts[0] or "numpy 2.1.3" not in restarts[0]:
         failures.append(f"first run: no one-line restart naming the old versions: {said!r}")
-    probe = nbformat.v4.new_code_cell("print('still the same kernel')")
-    nb.cells.append(probe)
-    try:
-        first.execute_cell(probe, len(nb.cells) - 1)
-        if "still the same kernel" in text(probe):
-            failures.append("first run: the kernel did not restart")
-    except DeadKernelError:
-        pass
-    nb.cells.pop()
-    first._cleanup_kernel() if hasattr(first, "_cleanup_kernel") else None
 
     second = kernel()  # Colab restarts the runtime by itself; here, a new kernel
     nb.cells[setup].outputs = []
