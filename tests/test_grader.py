@@ -745,3 +745,18 @@ def test_a_delegated_cgroup_caps_a_submission_and_none_is_made_where_none_is_del
     assert group is not None and group.path.parent == folder
     assert (group.path / "memory.max").read_text() == f"{2048 * 2**20}\n"
     assert (group.path / "memory.swap.max").read_text() == "0\n"
+    # delegated but not yet handing memory down (systemd-run -p Delegate=yes): the grader moves
+    # itself into a leaf, then turns the controllers on for its children
+    (folder / "cgroup.subtree_control").write_text("")
+    (folder / "cgroup.controllers").write_text("cpu memory pids\n")
+    (folder / "cgroup.procs").write_text(f"{os.getpid()}\n1\n")  # shared with another process
+    assert sandbox.cgroup_for(limits, tmp_path) is None
+    assert not (folder / "raytrace-grader").exists()  # and left as it was
+    (folder / "cgroup.procs").write_text(f"{os.getpid()}\n")
+    group = sandbox.cgroup_for(limits, tmp_path)
+    assert group is not None and group.path.parent == folder
+    assert (folder / "raytrace-grader" / "cgroup.procs").read_text() == f"{os.getpid()}\n"
+    assert (folder / "cgroup.subtree_control").read_text() == "+memory +pids\n"
+    (folder / "cgroup.controllers").write_text("cpu\n")  # memory not offered: none
+    (folder / "cgroup.subtree_control").write_text("")
+    assert sandbox.cgroup_for(limits, tmp_path) is None

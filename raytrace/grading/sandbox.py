@@ -495,7 +495,13 @@ _cgroups = [0]
 
 def delegated_cgroup(root: Path | None = None) -> Path | None:
     """The cgroup v2 folder the grader may make children in, with the memory controller handed
-    down to them, or None (cgroup v1, no delegation, not writable)."""
+    down to them, or None (cgroup v1, nothing delegated, not writable).
+
+    A cgroup is delegated when the grader may write it and its parent offers the memory
+    controller (``cgroup.controllers``), as ``systemd-run --scope -p Delegate=yes raytrace grade
+    ...`` arranges. A cgroup that has processes cannot hand controllers down, so the grader
+    first moves itself into a leaf of its own (``raytrace-grader``), then turns the memory and
+    pids controllers on for its children; a cgroup with other processes in it stays as it is."""
     root = root or CGROUP_ROOT
     try:
         lines = Path("/proc/self/cgroup").read_text().splitlines()
@@ -505,11 +511,23 @@ def delegated_cgroup(root: Path | None = None) -> Path | None:
     if own is None:
         return None
     folder = root / own.lstrip("/")
+    if folder.name == "raytrace-grader":  # moved into the leaf already: its parent is ours
+        folder = folder.parent
     try:
-        controllers = (folder / "cgroup.subtree_control").read_text().split()
+        if "memory" in (folder / "cgroup.subtree_control").read_text().split():
+            return folder if os.access(folder, os.W_OK) else None
+        if "memory" not in (folder / "cgroup.controllers").read_text().split():
+            return None
+        if not os.access(folder, os.W_OK):
+            return None
+        others = set((folder / "cgroup.procs").read_text().split()) - {str(os.getpid())}
+        if others:  # a cgroup shared with other processes is not the grader's to rearrange
+            return None
+        leaf = folder / "raytrace-grader"
+        leaf.mkdir(exist_ok=True)
+        (leaf / "cgroup.procs").write_text(f"{os.getpid()}\n")
+        (folder / "cgroup.subtree_control").write_text("+memory +pids\n")
     except OSError:
-        return None
-    if "memory" not in controllers or not os.access(folder, os.W_OK):
         return None
     return folder
 
