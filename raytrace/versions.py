@@ -72,7 +72,10 @@ def check_pinned(warn: bool = True) -> dict[str, tuple[str, str | None]]:
     pin, have, running = pinned(), installed(), loaded()
     differ = {}
     for name, want in pin.items():
-        got = running[name] or have[name]
+        # Report the version that is not the pin: the loaded one if it differs, else the one
+        # on disk (which the next kernel will load).
+        stale = running[name] is not None and running[name] != want
+        got = running[name] if stale else have[name]
         if have[name] != want or (running[name] is not None and running[name] != want):
             differ[name] = (want, got)
     if differ and warn:

@@ -57,6 +57,7 @@ def test_the_course_pin_names_each_package_that_differs(monkeypatch):
     assert {"jax", "jaxlib", "numpy", "matplotlib"} <= set(pin)
     assert all(v.count(".") >= 1 for v in pin.values())
     monkeypatch.setattr(versions, "installed", lambda names=None: dict(pin))
+    monkeypatch.setattr(versions, "loaded", lambda names=None: dict(pin))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert rt.check_pinned() == {}
@@ -68,8 +69,14 @@ def test_the_course_pin_names_each_package_that_differs(monkeypatch):
     message = str(caught[0].message)
     assert f"jax 0.0.1 (course pin {pin['jax']})" in message
     assert f"numpy missing (course pin {pin['numpy']})" in message
-    assert "matplotlib" not in message
+    assert "matplotlib" not in message.split(";")[0]  # named only in the install command
     assert rt.check_pinned(warn=False) == differ
+    # Right on disk, but this Python still runs another version: that one is named, with a restart.
+    monkeypatch.setattr(versions, "installed", lambda names=None: dict(pin))
+    monkeypatch.setattr(versions, "loaded", lambda names=None: dict(pin, jax="0.0.2"))
+    with pytest.warns(UserWarning) as caught:
+        assert rt.check_pinned() == {"jax": (pin["jax"], "0.0.2")}
+    assert "restart the kernel" in str(caught[0].message)
 
 
 def test_one_version_and_the_files_a_package_carries():
