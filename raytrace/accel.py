@@ -64,6 +64,8 @@ loop, and XLA may round it differently in the last bit; a path that then takes a
 from __future__ import annotations
 
 import dataclasses
+import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -253,42 +255,243 @@ def _better(t, i, best_t, best_i):
 _NONE = 2**30  # the index of no sphere: above every real one, so any real one beats it
 
 
+class _Ray(NamedTuple):
+    """What one ray's traversal reads and never changes: the ray, the sphere it leaves and
+    whether it goes into it, the ray turned into the boxes' frame, and the entries of the
+    top level's boxes (``[C]`` clusters, or ``[G]`` groups)."""
+
+    ray: Ray
+    left: jax.Array
+    inside: jax.Array | None
+    box_ray: Ray
+    entry: jax.Array
+
+
+def _visit(clusters: Clusters, r: _Ray, c, best_t, best_i, t_min, t_max):
+    """Test cluster ``c``'s spheres as one vector; keep the better of its hit and the best."""
+    w = clusters.width
+    index = clusters.index.reshape(-1, w)[c]
+    packed = clusters.packed[c]
+    group = Spheres(packed[:3].T, packed[3])
+    local_left = jnp.min(jnp.where(index == r.left, jnp.arange(w, dtype=jnp.int32), w))
+    t = sphere_t(group, r.ray, local_left, t_min, inside=r.inside, t_max=t_max)
+    t = jnp.where(index >= 0, t, jnp.inf)
+    t_c = jnp.min(t)
+    i_c = jnp.min(jnp.where(t == t_c, index, _NONE))
+    better = _better(t_c, i_c, best_t, best_i)
+    return jnp.where(better, t_c, best_t), jnp.where(better, i_c, best_i)
+
+
+def _first_hit(clusters: Clusters, spheres: Spheres, ray: Ray, left, t_min, inside, t_max):
+    """The best hit before any box: among the big spheres every ray tests, and the ray's
+    :class:`_Ray`."""
+    dtype = ray.direction.dtype
+    n_big = clusters.big.shape[0]
+    if n_big:
+        big = Spheres(spheres.center[clusters.big], spheres.radius[clusters.big])
+        big_left = jnp.min(jnp.where(clusters.big == left, jnp.arange(n_big), n_big))
+        best_t, k = brute_nearest(big, ray, big_left, t_min, inside=inside, t_max=t_max)
+        best_i = jnp.where(best_t < jnp.inf, clusters.big[k], _NONE)
+    else:
+        best_t, best_i = jnp.asarray(jnp.inf, dtype), jnp.int32(_NONE)
+    box_ray = Ray(_turn(clusters.axes, ray.origin), _turn(clusters.axes, ray.direction))
+    lo, hi = (clusters.group_lo, clusters.group_hi) if clusters.group else (clusters.lo, clusters.hi)
+    entry = box_entry(lo, hi, box_ray, jnp.minimum(best_t, t_max))
+    return _Ray(ray, jnp.asarray(left, jnp.int32), inside, box_ray, entry), best_t, best_i
+
+
+def _traversal(clusters: Clusters, t_min, t_max):
+    """``(begin, more, step)`` of one ray's walk through the boxes: ``begin(r, best_t,
+    best_i) -> state``, ``more(r, state) -> bool``, ``step(r, state) -> state``; the best hit
+    is the state's last two entries. One level: box after box in (entry, cluster) order, until
+    the next box starts beyond the nearest hit. Two levels: one cluster per step, nearest first
+    within the group the ray is in, moving on (in the same step) to the next group in entry
+    order when no cluster left in this one starts before the nearest hit; it stops when neither
+    does. One loop, not a loop over groups around a loop over clusters: under ``vmap`` each loop
+    runs as long as its slowest lane, and nested loops would pay that at both levels."""
+    s = clusters.group
+
+    if not s:
+        ids = jnp.arange(clusters.lo.shape[1], dtype=jnp.int32)
+
+        def begin(r, best_t, best_i):
+            lowest = jnp.asarray(-jnp.inf, r.entry.dtype)
+            return (*_successor(r.entry, ids, lowest, jnp.int32(-1)), best_t, best_i)
+
+        def more(r, state):
+            e, _, best_t, _ = state
+            return _ahead(e, best_t)
+
+        def step(r, state):
+            e, c, best_t, best_i = state
+            best_t, best_i = _visit(clusters, r, c, best_t, best_i, t_min, t_max)
+            return (*_successor(r.entry, ids, e, c), best_t, best_i)
+
+        return begin, more, step
+
+    n_groups = clusters.group_lo.shape[1]
+    group_ids = jnp.arange(n_groups, dtype=jnp.int32)
+    slots = jnp.arange(s, dtype=jnp.int32)
+
+    def enter(r, g, best_t):
+        """Where the ray enters each cluster of group ``g``: ``[S]``."""
+        boxes = clusters.group_boxes[jnp.minimum(g, n_groups - 1)]
+        return box_entry(boxes[:3], boxes[3:], r.box_ray, jnp.minimum(best_t, t_max))
+
+    def begin(r, best_t, best_i):
+        # Start in the nearest group (every value in the state derives from the ray, as
+        # ``shard_map`` wants of a loop's carry).
+        lowest = jnp.asarray(-jnp.inf, r.entry.dtype)
+        e_first, g = _successor(r.entry, group_ids, lowest, jnp.int32(-1))
+        after = _successor(r.entry, group_ids, e_first, g)
+        return (*after, g, enter(r, g, best_t), best_t, best_i)
+
+    def more(r, state):
+        e_next, _, _, entry, best_t, _ = state
+        return _ahead(jnp.min(entry), best_t) | _ahead(e_next, best_t)
+
+    def step(r, state):
+        e_next, g_next, g, entry, best_t, best_i = state
+        # Move on to the next group, unless a cluster of this one may still hold the hit.
+        stay = _ahead(jnp.min(entry), best_t)
+        entry = jnp.where(stay, entry, enter(r, g_next, best_t))
+        g = jnp.where(stay, g, g_next)
+        after = _successor(r.entry, group_ids, e_next, g_next)
+        e_next, g_next = jnp.where(stay, e_next, after[0]), jnp.where(stay, g_next, after[1])
+        # Visit its nearest cluster (one that turns out to start beyond the hit changes nothing).
+        e = jnp.min(entry)
+        k = jnp.min(jnp.where(entry == e, slots, s - 1))
+        entry = jnp.where(slots == k, jnp.inf, entry)
+        best_t, best_i = _visit(clusters, r, g * s + k, best_t, best_i, t_min, t_max)
+        return e_next, g_next, g, entry, best_t, best_i
+
+    return begin, more, step
+
+
 def nearest(
     clusters: Clusters, spheres: Spheres, ray: Ray, left, t_min=T_MIN, *, inside=None,
     t_max=jnp.inf,
 ):  # fmt: skip
     """``(t, index)`` of the nearest sphere along one ray with ``t_min < t < t_max``, as
-    ``sphere.nearest`` finds it (``inf`` and any index on a miss)."""
-    w = clusters.width
-    dtype = ray.direction.dtype
-    n_big = clusters.big.shape[0]
-    none = jnp.int32(_NONE)
-    if n_big:
-        big = Spheres(spheres.center[clusters.big], spheres.radius[clusters.big])
-        big_left = jnp.min(jnp.where(clusters.big == left, jnp.arange(n_big), n_big))
-        best_t, k = brute_nearest(big, ray, big_left, t_min, inside=inside, t_max=t_max)
-        best_i = jnp.where(best_t < jnp.inf, clusters.big[k], none)
-    else:
-        best_t, best_i = jnp.asarray(jnp.inf, dtype), none
-    box_ray = Ray(_turn(clusters.axes, ray.origin), _turn(clusters.axes, ray.direction))
-    lanes = jnp.arange(w, dtype=jnp.int32)
+    ``sphere.nearest`` finds it (``inf`` and any index on a miss).
 
-    def visit(c, best_t, best_i):
-        """Test cluster ``c``'s spheres as one vector; keep the better of its hit and the best."""
-        index = clusters.index.reshape(-1, w)[c]
-        packed = clusters.packed[c]
-        group = Spheres(packed[:3].T, packed[3])
-        local_left = jnp.min(jnp.where(index == left, lanes, w))
-        t = sphere_t(group, ray, local_left, t_min, inside=inside, t_max=t_max)
-        t = jnp.where(index >= 0, t, jnp.inf)
-        t_c = jnp.min(t)
-        i_c = jnp.min(jnp.where(t == t_c, index, none))
-        better = _better(t_c, i_c, best_t, best_i)
-        return jnp.where(better, t_c, best_t), jnp.where(better, i_c, best_i)
+    Under ``vmap`` (every renderer) the walk keeps its lanes busy: see ``walk_batch``."""
+    left = jnp.asarray(left, jnp.int32)
+    if not all(isinstance(x, (int, float)) for x in (t_min, t_max)):  # traced bounds
+        return _walk_one(clusters, spheres, ray, left, inside, t_min, t_max)
+    return _nearest(float(t_min), float(t_max), inside is None)(
+        clusters, spheres, ray, left, inside
+    )
 
-    traverse = _two_levels if clusters.group else _one_level
-    best_t, best_i = traverse(clusters, box_ray, visit, best_t, best_i, t_max)
+
+def _walk_one(clusters, spheres, ray, left, inside, t_min, t_max):
+    r, best_t, best_i = _first_hit(clusters, spheres, ray, left, t_min, inside, t_max)
+    begin, more, step = _traversal(clusters, t_min, t_max)
+    state = jax.lax.while_loop(
+        lambda st: more(r, st), lambda st: step(r, st), begin(r, best_t, best_i)
+    )
+    return _finish(*state[-2:])
+
+
+def _finish(best_t, best_i):
     return best_t, jnp.where(best_t < jnp.inf, best_i, 0).astype(jnp.int32)
+
+
+@functools.cache
+def _nearest(t_min, t_max, no_inside: bool):
+    """``nearest`` for these static bounds, with its batching rule (``walk_batch``)."""
+
+    def one(clusters, spheres, ray, left, inside):
+        inside = None if no_inside else inside
+        return _walk_one(clusters, spheres, ray, left, inside, t_min, t_max)
+
+    batched = jax.custom_batching.custom_vmap(one)
+
+    @batched.def_vmap
+    def rule(axis_size, in_batched, clusters, spheres, ray, left, inside):
+        c_batched, s_batched = (any(jax.tree.leaves(b)) for b in in_batched[:2])
+        if c_batched or s_batched:  # a batch of structures: no shared boxes to walk
+            out = jax.vmap(one, in_axes=_axes(in_batched))(clusters, spheres, ray, left, inside)
+            return out, (True, True)
+
+        def spread(x, b):
+            return x if b else jnp.broadcast_to(x, (axis_size, *jnp.shape(x)))
+
+        ray, left, inside = jax.tree.map(spread, (ray, left, inside), tuple(in_batched[2:]))
+        inside = None if no_inside else inside
+        first = jax.vmap(
+            lambda ray, left, inside: _first_hit(
+                clusters, spheres, ray, left, t_min, inside, t_max
+            )
+        )
+        r, best_t, best_i = first(ray, left, inside)
+        begin, more, step = _traversal(clusters, t_min, t_max)
+        state = jax.vmap(begin)(r, best_t, best_i)
+        state = walk_batch(more, step, r, state, sizes=_walk_sizes(axis_size))
+        return jax.vmap(_finish)(*state[-2:]), (True, True)
+
+    return batched
+
+
+def _axes(in_batched):
+    return jax.tree.map(lambda b: 0 if b else None, in_batched)
+
+
+WALK_SHARES = (1 / 8, 1 / 2)
+"""The packed sizes ``walk_batch`` may run a step at, as shares of the lanes (and all of them).
+On the cover a ray visits 1.25 clusters on average but a wavefront's slowest about 4: after
+the first step about a third of the lanes still walk, after the second about one in twenty."""
+
+
+def _walk_sizes(lanes: int) -> tuple[int, ...]:
+    return tuple(sorted({max(1, round(lanes * share)) for share in WALK_SHARES} - {lanes}))
+
+
+def walk_batch(more, step, r, state, *, sizes=()):
+    """``vmap(while_loop)`` of one ray's walk over a batch of rays (leading axis ``L``) that
+    keeps its lanes busy: each iteration runs ``step`` on the rays still walking only, packed
+    in lane order into the smallest of ``sizes`` (ascending, below ``L``) that holds them, or
+    on every lane when none does. A plain ``vmap`` of a ``while_loop`` steps every lane as long
+    as its slowest one walks; here the work follows the rays that walk. The result is the same
+    per ray: a ray's steps, and their order, do not depend on how the lanes are packed."""
+    n = jax.tree.leaves(state)[0].shape[0]
+    lane = jnp.arange(n, dtype=jnp.int32)
+
+    def going(state):
+        return jax.vmap(more)(r, state)
+
+    def full(active, rank, state):
+        new = jax.vmap(step)(r, state)
+        return jax.tree.map(lambda a, b: jnp.where(_rows(active, a), a, b), new, state)
+
+    def packed(size):
+        def run(active, rank, state):
+            # The lane of rank k among the walking ones, for k < size (the rest: lane 0).
+            which = jnp.zeros(size, jnp.int32).at[jnp.where(active, rank, size)].set(
+                lane, mode="drop"
+            )
+            sub = jax.vmap(step)(*jax.tree.map(lambda x: x[which], (r, state)))
+            back = jnp.clip(rank, 0, size - 1)
+            return jax.tree.map(
+                lambda a, b: jnp.where(_rows(active, b), a[back], b), sub, state
+            )
+
+        return run
+
+    branches = [packed(size) for size in sizes] + [full]
+
+    def body(state):
+        active = going(state)
+        rank = jnp.cumsum(active, dtype=jnp.int32) - 1
+        count = rank[-1] + 1
+        which = jnp.sum(count > jnp.asarray(sizes, jnp.int32), dtype=jnp.int32)
+        return jax.lax.switch(which, branches, active, rank, state)
+
+    return jax.lax.while_loop(lambda state: jnp.any(going(state)), body, state)
+
+
+def _rows(mask, x):
+    return mask.reshape(mask.shape + (1,) * (x.ndim - mask.ndim))
 
 
 def _ahead(e, best_t):
@@ -303,68 +506,6 @@ def _successor(entry, ids, e, c):
     e_next = jnp.min(jnp.where(later, entry, jnp.inf))
     c_next = jnp.min(jnp.where(later & (entry == e_next), ids, ids.shape[0]))
     return e_next, c_next
-
-
-def _one_level(clusters, box_ray, visit, best_t, best_i, t_max):
-    """Every box's entry at once, then box after box in (entry, cluster) order, until the next
-    box starts beyond the nearest hit."""
-    entry = box_entry(clusters.lo, clusters.hi, box_ray, jnp.minimum(best_t, t_max))
-    ids = jnp.arange(entry.shape[0], dtype=jnp.int32)
-
-    def more(state):
-        e, _, best_t, _ = state
-        return _ahead(e, best_t)
-
-    def visit_next(state):
-        e, c, best_t, best_i = state
-        best_t, best_i = visit(c, best_t, best_i)
-        return (*_successor(entry, ids, e, c), best_t, best_i)
-
-    start = _successor(entry, ids, jnp.asarray(-jnp.inf, entry.dtype), jnp.int32(-1))
-    _, _, best_t, best_i = jax.lax.while_loop(more, visit_next, (*start, best_t, best_i))
-    return best_t, best_i
-
-
-def _two_levels(clusters, box_ray, visit, best_t, best_i, t_max):
-    """The groups' entries at once; then one cluster per step, nearest first within the group
-    the ray is in, moving on (in the same step) to the next group in entry order when no
-    cluster left in this one starts before the nearest hit. Stops when neither does."""
-    s = clusters.group
-    groups = box_entry(clusters.group_lo, clusters.group_hi, box_ray, jnp.minimum(best_t, t_max))
-    n_groups = groups.shape[0]
-    group_ids = jnp.arange(n_groups, dtype=jnp.int32)
-    slots = jnp.arange(s, dtype=jnp.int32)
-
-    def more(state):
-        e_next, _, _, entry, best_t, _ = state
-        return _ahead(jnp.min(entry), best_t) | _ahead(e_next, best_t)
-
-    def enter(g, best_t):
-        """Where the ray enters each cluster of group ``g``: ``[S]``."""
-        boxes = clusters.group_boxes[jnp.minimum(g, n_groups - 1)]
-        return box_entry(boxes[:3], boxes[3:], box_ray, jnp.minimum(best_t, t_max))
-
-    def step(state):
-        e_next, g_next, g, entry, best_t, best_i = state
-        # Move on to the next group, unless a cluster of this one may still hold the hit.
-        stay = _ahead(jnp.min(entry), best_t)
-        entry = jnp.where(stay, entry, enter(g_next, best_t))
-        g = jnp.where(stay, g, g_next)
-        after = _successor(groups, group_ids, e_next, g_next)
-        e_next, g_next = jnp.where(stay, e_next, after[0]), jnp.where(stay, g_next, after[1])
-        # Visit its nearest cluster (one that turns out to start beyond the hit changes nothing).
-        e = jnp.min(entry)
-        k = jnp.min(jnp.where(entry == e, slots, s - 1))
-        entry = jnp.where(slots == k, jnp.inf, entry)
-        best_t, best_i = visit(g * s + k, best_t, best_i)
-        return e_next, g_next, g, entry, best_t, best_i
-
-    # Start in the nearest group (every value in the loop's state derives from the ray, as
-    # ``shard_map`` wants of a loop's carry).
-    e_first, g = _successor(groups, group_ids, jnp.asarray(-jnp.inf, groups.dtype), jnp.int32(-1))
-    state = (*_successor(groups, group_ids, e_first, g), g, enter(g, best_t), best_t, best_i)
-    _, _, _, _, best_t, best_i = jax.lax.while_loop(more, step, state)
-    return best_t, best_i
 
 
 @jax.tree_util.register_dataclass

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
-from . import frames
+from . import frames, rng
 from .ray import Ray
 from .sampling import disk_from_uniform
 from .validate import camera_problem, image_height_for, whole_at_least
@@ -140,18 +140,28 @@ def initialize(
     )
 
 
+def n_draws(camera: Camera) -> int:
+    """How many uniform numbers ``get_ray`` draws: 2 for the jitter, 2 more with defocus."""
+    return 4 if camera.defocus else 2
+
+
 def get_ray(camera: Camera, key: jax.Array, i: ArrayLike, j: ArrayLike) -> Ray:
     """A camera ray through a random point of pixel ``(i, j)`` (column ``i``, row ``j``).
 
     The point is jittered uniformly over the pixel's square, ``[-0.5, 0.5)`` in each direction,
     so averaging many samples antialiases edges. With defocus the ray starts at a random point of
     the defocus disk instead of the centre, and still passes through the same point of the focus
-    plane: objects at ``focus_dist`` stay sharp, the rest blur.
+    plane: objects at ``focus_dist`` stay sharp, the rest blur. ``key`` may also be the uniform
+    numbers ``[n_draws(camera)]`` drawn from it, ``jax.random.uniform(key, (n,))`` (the
+    wavefront draws them ahead of time).
     """
     dtype = camera.pixel00_loc.dtype
     # One draw from the key: the jitter (uniform in [-0.5, 0.5)², the book's sample_square),
     # then, with defocus, a point of the lens disk.
-    u = jax.random.uniform(key, (4 if camera.defocus else 2,), dtype)
+    if jax.dtypes.issubdtype(jnp.result_type(key), jax.dtypes.prng_key):
+        u = rng.uniform(key, n_draws(camera), dtype)
+    else:
+        u = jnp.asarray(key, dtype)
     offset = u[:2] - 0.5
     pixel_sample = (
         camera.pixel00_loc
@@ -200,4 +210,4 @@ def _check_camera(vfov, lookfrom, lookat, vup, defocus_angle, focus_dist) -> Non
         raise ValueError(f"{key} {problem}, got {values[key]!r}")
 
 
-__all__ = ["Camera", "camera_basis", "get_ray", "image_height_for", "initialize"]
+__all__ = ["Camera", "camera_basis", "get_ray", "image_height_for", "initialize", "n_draws"]

@@ -17,6 +17,18 @@ parameters from ``params`` (a dict by field name) and its random numbers from ``
 kind that asks for ``"unit_vector"`` gets the same random unit vector and every kind that asks
 for ``"uniform"`` the same uniform number, since a ray meets only one material. ``emit(rec,
 params) -> [3]`` is the radiance the surface sends back along the ray.
+
+**A random choice belongs to the kind that makes it** (pbrt's ``BSDF::Sample_f`` returns its
+pdf). A kind whose ``scatter`` picks between discrete options (glass: reflect with chance
+``R``, else refract) says how likely the option it took was, in ``Scattered.chance``. The
+renderers never ask which kind it was: the differentiable one weights the path by
+``chance / stop_gradient(chance)``, 1 in value, whose derivative is the choice's score
+``chance' / chance`` (see ``trace.bounce``). A kind with no discrete choice leaves it at 1: its
+randomness is a direction that moves smoothly with the parameters, and automatic
+differentiation follows it.
+
+The random numbers of one scatter are drawn once, from the bounce's key (``draws``): the
+renderers may draw them ahead of time and hand ``scatter`` the numbers instead of the key.
 """
 
 from __future__ import annotations
@@ -29,6 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import rng
 from .hittable import HitRecord
 from .sampling import unit_vector_from_uniform
 from .validate import VECTOR_CHECKS
@@ -48,12 +61,15 @@ class Samples(NamedTuple):
 class Scattered(NamedTuple):
     """``direction: [3]`` of the scattered ray, ``attenuation: [3]``, ``scattered``: False when
     the ray was absorbed; ``refracted``: True when it crossed the surface (so the next ray knows
-    which side of it it travels on without asking a rounded dot product)."""
+    which side of it it travels on without asking a rounded dot product); ``chance``: the
+    probability of the discrete option this scatter chose (1 for a kind that chooses none; see
+    the module docstring)."""
 
     direction: jax.Array
     attenuation: jax.Array
     scattered: jax.Array
     refracted: jax.Array = False
+    chance: jax.Array = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,6 +172,31 @@ def _params_at(materials: Materials, index, names) -> dict[str, jax.Array]:
     return {name: materials.params[name][index] for name in names}
 
 
+def _wanted(table: list[MaterialKind]) -> tuple[bool, bool]:
+    wanted = {s for k in table if k.scatter is not None for s in k.samples}
+    return "unit_vector" in wanted, "uniform" in wanted
+
+
+def _table(kinds) -> list[MaterialKind]:
+    kinds = tuple(MATERIALS) if kinds is None else tuple(kinds)
+    if not kinds:
+        raise ValueError("scatter needs at least one material kind present")
+    return [MATERIALS[name] for name in kinds]
+
+
+def n_draws(kinds: tuple[str, ...] | None = None) -> int:
+    """How many uniform numbers one scatter among ``kinds`` (static) draws: 2 for a random unit
+    vector, 1 for a uniform number, each only if a kind present asks for it."""
+    vector, uniform = _wanted(_table(kinds))
+    return 2 * vector + uniform
+
+
+def draws(key: jax.Array, kinds: tuple[str, ...] | None = None, dtype=jnp.float32) -> jax.Array:
+    """The uniform numbers ``[n_draws(kinds)]`` one scatter reads, drawn from ``key`` in one
+    go: ``jax.random.uniform(key, (n,), dtype)``."""
+    return rng.uniform(key, n_draws(kinds), dtype)
+
+
 def scatter(
     key: jax.Array,
     materials: Materials,
@@ -166,18 +207,18 @@ def scatter(
     """Scatter one ray at ``rec`` by the material of the primitive it hit.
 
     ``kinds`` (static) names the kinds the scene contains (default: every kind in the table);
-    the others are not computed at all. One draw from the key serves every kind present.
+    the others are not computed at all. One draw from the key serves every kind present;
+    ``key`` may also be those numbers themselves (``draws(key, kinds)``, drawn ahead of time).
     """
-    kinds = tuple(MATERIALS) if kinds is None else tuple(kinds)
-    if not kinds:
-        raise ValueError("scatter needs at least one material kind present")
-    table = [MATERIALS[name] for name in kinds]
+    table = _table(kinds)
     index = jnp.maximum(rec.index, 0)
     kind = materials.kind[index]
     dtype = ray_direction.dtype
-    wanted = {s for k in table if k.scatter is not None for s in k.samples}
-    vector, uniform = "unit_vector" in wanted, "uniform" in wanted
-    u = jax.random.uniform(key, (2 * vector + uniform,), dtype)
+    vector, uniform = _wanted(table)
+    if jax.dtypes.issubdtype(jnp.result_type(key), jax.dtypes.prng_key):
+        u = draws(key, kinds, dtype)
+    else:
+        u = jnp.asarray(key, dtype)
     samples = Samples(
         unit_vector_from_uniform(u[:2]) if vector else None, u[-1] if uniform else None
     )
@@ -189,6 +230,9 @@ def scatter(
                             jnp.bool_(False))  # fmt: skip
         else:
             out = k.scatter(samples, ray_direction, rec, params)
+        out = out._replace(
+            refracted=jnp.asarray(out.refracted, jnp.bool_), chance=jnp.asarray(out.chance, dtype)
+        )
         options.append((code(k.name), out))
     _, result = options[-1]
     for c, option in reversed(options[:-1]):
@@ -219,8 +263,10 @@ __all__ = [
     "Samples",
     "Scattered",
     "code",
+    "draws",
     "emitted",
     "kind_of",
+    "n_draws",
     "pack",
     "parameter_shapes",
     "present",

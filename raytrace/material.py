@@ -8,7 +8,8 @@ fields (the host dataclass), its ``scatter`` and the random numbers that reads.
 * **Metal(albedo, fuzz)**: mirror reflection perturbed by ``min(fuzz, 1)`` times a random unit
   vector; absorbed when the perturbation pushes it below the surface.
 * **Dielectric(refraction_index)**: Snell refraction, or reflection when refraction is impossible
-  (total internal reflection) or by chance with Schlick's reflectance.
+  (total internal reflection) or by chance with Schlick's reflectance; its ``chance`` is the
+  probability of the option taken (``R`` or ``1 - R``), which a gradient needs (``kinds``).
 """
 
 from __future__ import annotations
@@ -92,11 +93,14 @@ def scatter_dielectric(
     cos_theta = jnp.minimum(dot(-unit_direction, rec.normal), 1.0)
     sin_theta = jnp.sqrt(jnp.maximum(0.0, 1.0 - cos_theta * cos_theta))
     cannot_refract = ri * sin_theta > 1.0
-    reflects = cannot_refract | (reflectance(cos_theta, ri) > u)
+    # The chance of reflecting: 1 under total internal reflection, else Schlick's.
+    p_reflect = jnp.where(cannot_refract, 1.0, reflectance(cos_theta, ri))
+    reflects = cannot_refract | (p_reflect > u)
     direction = jnp.where(
         reflects, reflect(unit_direction, rec.normal), refract(unit_direction, rec.normal, ri)
     )
-    return Scattered(direction, jnp.ones_like(unit_direction), jnp.bool_(True), ~reflects)
+    chance = jnp.where(reflects, p_reflect, 1.0 - p_reflect)  # of the option taken
+    return Scattered(direction, jnp.ones_like(unit_direction), jnp.bool_(True), ~reflects, chance)
 
 
 def _lambertian(samples: Samples, ray_direction, rec: HitRecord, params) -> Scattered:

@@ -116,6 +116,23 @@ VECTOR_CHECKS = frozenset({"vec3", "color", "radiance"})
 """The checks whose value is three numbers (a ``[3]`` kernel array per primitive)."""
 
 
+MAX_SAMPLES = 2**31 - 2**24
+"""The most samples one kernel call takes: its sample numbers are int32, and the lanes and the
+samples drawn ahead run past the last one (by far less than the 2^24 of slack)."""
+
+
+def samples_limit(n_cameras: int, image_width: int, image_height: int, spp: int) -> int:
+    """The samples of one render, ``n_cameras x image_width x image_height x spp``;
+    ``ValueError`` when that is ``MAX_SAMPLES`` or more (split the work: ``batch.plan_chunks``)."""
+    total = int(n_cameras) * int(image_width) * int(image_height) * int(spp)
+    if total >= MAX_SAMPLES:
+        raise ValueError(
+            f"{n_cameras} x {image_width}x{image_height} at {spp} samples per pixel is more "
+            "than 2^31 samples in one render: use fewer samples and average several renders"
+        )
+    return total
+
+
 def render_counts(scene, samples_per_pixel=None, max_depth=None) -> tuple[int, int]:
     """``(samples_per_pixel, max_depth)``: the ones given, else the scene's own, each checked
     to be a whole number >= 1."""
@@ -177,6 +194,7 @@ def _show(x) -> str:
 
 __all__ = [
     "CHECKS",
+    "MAX_SAMPLES",
     "VECTOR_CHECKS",
     "SceneError",
     "camera_problem",
@@ -190,6 +208,7 @@ __all__ = [
     "positive",
     "radiance",
     "render_counts",
+    "samples_limit",
     "vec3",
     "whole_at_least",
 ]

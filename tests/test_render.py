@@ -11,6 +11,7 @@ import pytest
 from rtiow_reference import render_reference
 
 import raytrace as rt
+from raytrace import wavefront
 from raytrace.scene import Lambertian, Scene, Sphere, scene_to_dict
 
 render_module = importlib.import_module("raytrace.render")
@@ -300,7 +301,7 @@ def test_renderer_state_does_not_grow_with_samples_per_pixel():
     scene = rt.builtin_scene("lesson_camera").with_camera(image_width=64)
     camera, world = rt.prepare(scene)
     camera = jax.tree.map(lambda x: x[None], camera)
-    start, _, _ = render_module._kernels(1, 256, "threefry2x32")
+    start = wavefront.kernels(1, 256, "threefry2x32").start
     key = jax.random.key_data(jax.random.key(0))[None]
 
     def state_bytes(spp):
@@ -314,19 +315,21 @@ def test_renderer_state_does_not_grow_with_samples_per_pixel():
 @pytest.mark.parametrize(
     "lanes,slots,depth",
     [
-        (64, (8,), 1),  # every path ends at every step: always more than the 8 slots
-        (64, (8, 24), 30),  # a mixture: steps that fit in 8 or 24 slots and steps that do not
-        (37, (5,), 6),  # lanes not a multiple of anything
+        (64, 8, 1),  # every path ends at every step: always more than the 8 slots
+        (64, 24, 30),  # a mixture: steps that fit in 24 slots and steps that do not
+        (37, 5, 6),  # lanes not a multiple of anything
     ],
 )
 def test_bounded_refill_gives_the_per_ray_image(key, lanes, slots, depth):
+    # Samples drawn ahead in a few slots (the rest drawn on the spot) or for every lane (a step
+    # never refills more lanes than there are): the same numbers either way.
     scene = rt.builtin_scene("lesson_wide").with_camera(image_width=12)
     camera, world = rt.prepare(scene)
     bounded, stats = render_module.render_prepared(
-        camera, world, key, 3, depth, lanes=lanes, _slots=slots
+        camera, world, key, 3, depth, lanes=lanes, slots=slots
     )
     every_lane, every_stats = render_module.render_prepared(
-        camera, world, key, 3, depth, lanes=lanes, _slots=()
+        camera, world, key, 3, depth, lanes=lanes, slots=lanes
     )
     # The same samples on the same lanes in the same order: the same image, bit for bit.
     assert np.array_equal(np.asarray(bounded), np.asarray(every_lane))
@@ -345,10 +348,10 @@ def test_bounded_refill_keeps_each_camera_of_a_batch(key):
     images = [
         np.asarray(
             render_module.render_prepared(
-                camera, world, key, 2, 8, lanes=48, _slots=slots, batched=True
+                camera, world, key, 2, 8, lanes=48, slots=slots, batched=True
             )[0]
         )
-        for slots in ((6, 12), ())
+        for slots in (6, 48)
     ]
     assert images[0].shape == (2, 5, 10, 3)
     assert np.array_equal(images[0], images[1])
