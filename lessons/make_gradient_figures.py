@@ -29,8 +29,8 @@ def shown(image):
 
 
 def fit_figure(path, title, problem, start_image, result, extra_curve=None):
-    final = fitting._jitted(result.render)(result.params, problem.key,
-                                           problem.samples_per_pixel, problem.max_depth)
+    final = fitting.jitted_render(camera_edges=result.camera_edges)(
+        result.params, problem.key, problem.samples_per_pixel, problem.max_depth)
     fig, axes = plt.subplots(1, 4, figsize=(13, 2.9), gridspec_kw={"width_ratios": [1, 1, 1, 1.1]})
     for ax, image, label in zip(
         axes[:3], (start_image, final, problem.target), ("start", "after the fit", "target"),
@@ -53,39 +53,39 @@ def fit_figure(path, title, problem, start_image, result, extra_curve=None):
 
 
 class Result:
-    def __init__(self, fit, render):
-        self.fit, self.params, self.render = fit, fit.params, render
+    def __init__(self, fit, camera_edges):
+        self.fit, self.params, self.camera_edges = fit, fit.params, camera_edges
 
 
 def albedos():
     problem = fitting.albedo_problem(image_width=96, samples_per_pixel=8, max_depth=4)
-    start = fitting._jitted(d.render_differentiable)(problem.start, problem.key, 8, 4)
+    start = fitting.jitted_render()(problem.start, problem.key, 8, 4)
     fit = fitting.fit_albedos(problem, steps=200)
     error = fitting.albedo_error(fit.params, problem)
     print(f"albedo fit, 96 px, 8 spp: largest relative error {error:.2e} "
           f"(bound {fitting.ALBEDO_TOLERANCE}); loss {fit.losses[0]:.2e} -> {fit.losses[-1]:.2e}")
     print("  fitted", np.round(np.asarray(fit.params.get("materials.albedo"))[1:], 4).tolist())
     fit_figure(FIGURES / "gradient-albedo-fit.png", "Three albedos from one picture", problem,
-               start, Result(fit, d.render_differentiable))
+               start, Result(fit, False))
 
 
 def camera():
     problem = fitting.camera_problem(image_width=64, samples_per_pixel=8, max_depth=4)
-    start = fitting._jitted(d.render_warped)(problem.start, problem.key, 8, 4)
+    start = fitting.jitted_render(camera_edges=True)(problem.start, problem.key, 8, 4)
     fit = fitting.fit_camera(problem, steps=150)
     vfov_error, lookat_error = fitting.camera_error(fit.params, problem)
     print(f"camera fit (warped), 64 px, 8 spp: vfov error {vfov_error:.3f} deg "
           f"(bound {fitting.VFOV_TOLERANCE}), lookat error {lookat_error:.4f} "
           f"(bound {fitting.LOOKAT_TOLERANCE}); loss {fit.losses[0]:.2e} -> {fit.losses[-1]:.2e}")
     naive_problem = fitting.camera_problem(image_width=64, samples_per_pixel=8, max_depth=4,
-                                           warped=False)
-    naive = fitting.fit_camera(naive_problem, steps=150, warped=False)
+                                           camera_edges=False)
+    naive = fitting.fit_camera(naive_problem, steps=150, camera_edges=False)
     v, la = fitting.camera_error(naive.params, naive_problem)
     print(f"camera fit (per-sample gradient, no edges): vfov error {v:.2f} deg, "
           f"lookat error {la:.3f}; loss {naive.losses[0]:.2e} -> {naive.losses[-1]:.2e}")
     fit_figure(FIGURES / "gradient-camera-fit.png", "vfov and lookat from one picture", problem,
-               start, Result(fit, d.render_warped),
-               extra_curve=("without edges (render_differentiable)", naive.losses))
+               start, Result(fit, True),
+               extra_curve=("without edges (camera_edges=False)", naive.losses))
 
 
 def silhouette():
@@ -96,12 +96,14 @@ def silhouette():
     key, spp, h = jax.random.key(3), 64, 0.25
     tangent = jax.tree.map(jnp.zeros_like, params).replace(**{"camera.vfov": 1.0})
 
-    def per_pixel(render):
-        return np.asarray(jax.jit(lambda p: jax.jvp(lambda q: render(q, key, spp, 2), (p,),
-                                                    (tangent,))[1])(params)).mean(-1)
+    def per_pixel(camera_edges):
+        def render(q):
+            return d.render_differentiable(q, key, spp, 2, camera_edges=camera_edges)
 
-    plain, warped = per_pixel(d.render_differentiable), per_pixel(d.render_warped)
-    image = jax.jit(d.render_warped, static_argnums=(2, 3))
+        return np.asarray(jax.jit(lambda p: jax.jvp(render, (p,), (tangent,))[1])(params)).mean(-1)
+
+    plain, warped = per_pixel(False), per_pixel(True)
+    image = fitting.jitted_render(camera_edges=True)
     fd = np.asarray(
         (image(params.replace(**{"camera.vfov": 40.0 + h}), key, spp, 2)
          - image(params.replace(**{"camera.vfov": 40.0 - h}), key, spp, 2)) / (2 * h)
@@ -109,7 +111,7 @@ def silhouette():
     scale = np.abs(fd).max()
     fig, axes = plt.subplots(1, 3, figsize=(10, 3.4))
     for ax, x, label in zip(axes, (fd, plain, warped), (
-        "central difference, step 0.25 deg", "render_differentiable: zero", "render_warped",
+        "central difference, step 0.25 deg", "per-sample gradient: zero", "camera_edges=True",
     ), strict=True):
         ax.imshow(x, cmap="RdBu", vmin=-scale, vmax=scale)
         ax.set_title(label, fontsize=9)

@@ -1,25 +1,30 @@
 """A renderer that ``jax.grad`` goes through: the gradient of a picture.
 
 ``render_differentiable(params, key, spp, max_depth)`` renders the same samples as ``rt.render``
-(the same ``sample_keys``, the same per-ray physics), but every float of the scene is an input
-(:class:`SceneParams`) and reverse-mode ``jax.grad`` of any loss on the image reaches all of them:
-sphere albedos, ``fuzz``, refraction indices, centres and radii, the sky's colours, and the camera
+(the same ``sample_keys``, the same per-ray step ``trace.bounce``, in the same per-pixel loop
+``trace.sample_image``), but every float of the scene is an input (:class:`SceneParams`) and
+reverse-mode ``jax.grad`` of any loss on the image reaches all of them: sphere albedos,
+``fuzz``, refraction indices, centres and radii, the sky's colours, and the camera
 (``lookfrom``, ``lookat``, ``vfov``, ``focus_dist``, ``defocus_angle``).
 
-Three differences from ``rt.render``, each for the gradient's sake:
+Three differences from ``rt.render``, each for the gradient's sake, each a parameter of the
+shared code rather than a copy of it:
 
-* **A fixed number of bounces.** A ``while_loop`` has no reverse-mode derivative, so every path
-  takes exactly ``max_depth`` steps of a ``lax.scan``; a path that ended keeps its state and adds
-  nothing. The image is the same; the work is ``max_depth`` segments per sample.
-* **Memory bounded by checkpointing.** Reverse mode keeps what each step needs for its
-  derivative. Over samples that is a ``scan`` whose body is ``jax.checkpoint``-ed: only the image
-  so far is stored per sample, and one sample's bounces are recomputed on the way back, each
-  bounce checkpointed again. Memory is then about one sample's paths, not ``spp`` of them.
-* **The Fresnel choice carries its derivative.** Glass reflects with probability ``R``
-  (Schlick) and refracts otherwise; which it does is a jump in the refraction index. The path is
-  weighted by ``R / stop_gradient(R)`` (or ``(1 - R) / stop_gradient(1 - R)``): the weight is
-  exactly 1, so the image does not change, but the gradient gains ``R' / R``, the score of the
-  choice, and is an unbiased estimate of the derivative of the expected image.
+* **A fixed number of bounces** (``trace.ray_color(..., differentiable=True)``). A
+  ``while_loop`` has no reverse-mode derivative, so every path takes exactly ``max_depth``
+  steps of a ``lax.scan``; a path that ended keeps its state and adds nothing. The image is the
+  same; the work is ``max_depth`` segments per sample.
+* **Memory bounded by checkpointing** (``trace.sample_image(..., checkpoint=True)``). Reverse
+  mode keeps what each step needs for its derivative. Over samples that is a ``scan`` whose body
+  is ``jax.checkpoint``-ed: only the image so far is stored per sample, and one sample's bounces
+  are recomputed on the way back. Memory is then about one sample's paths, not ``spp`` of them.
+* **A random choice carries its derivative** (``trace.bounce(..., differentiable=True)``).
+  Glass reflects with probability ``R`` (Schlick) and refracts otherwise; which it does is a
+  jump in the refraction index. Each material kind reports the chance of the option it took
+  (``kinds.Scattered.chance``), and the path is weighted by ``chance / stop_gradient(chance)``:
+  exactly 1, so the image does not change, but the gradient gains ``chance' / chance``, the
+  score of the choice, and is an unbiased estimate of the derivative of the expected image. A
+  new kind with a random choice needs nothing here.
 
 **What it does not see: edges.** With the random numbers fixed, a sample's colour is a smooth
 function of the parameters *until its ray crosses a silhouette*, where it jumps from the sphere
@@ -30,6 +35,8 @@ an edge (albedos, the sky, interiors), the gradient is right; where the picture 
 edges moving, it is not. Edge sampling (Li et al. 2018) adds the missing boundary integral by
 sampling points on the silhouettes; reparameterisation (Loubet et al. 2019, as in Mitsuba 3)
 moves the samples with the edges so the jump never happens inside an integral.
+``render_differentiable(..., camera_edges=True)`` does the latter for the camera's turning and
+zoom (see ``_warped``).
 
 The scene is moved into the camera's frame as ``world.prepare`` does, but in float32 and traced
 (``prepare`` works in float64 on the host, which ``grad`` cannot go through): for lesson-sized
@@ -45,17 +52,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import frames
 from . import kinds as material_kinds
+from . import rng
 from .camera import Camera, get_ray, initialize
-from .hittable import SHAPES, Interval
-from .kinds import Materials, emitted, scatter
-from .material import reflectance
+from .frames import to_frame
+from .hittable import SHAPES
+from .kinds import Materials
 from .ray import Ray
-from .scene import ConstantSky, Scene
-from .sky import Sky, sky_color
-from .trace import Path, camera_path, sample_keys
-from .vec import cross, dot, unit
+from .scene import Scene
+from .sky import Sky
+from .trace import ray_color, sample_image, sample_keys
+from .validate import whole_at_least
+from .vec import cross, dot
 from .world import World, distinct_objects
 
 
@@ -173,10 +181,7 @@ def scene_params(scene: Scene, *, defocus: bool | None = None) -> SceneParams:
     codes, params = material_kinds.pack(
         [o.material for objects in groups.values() for o in objects]
     )
-    if isinstance(scene.sky, ConstantSky):
-        bottom = top = scene.sky.color
-    else:
-        bottom, top = scene.sky.bottom, scene.sky.top
+    bottom, top = scene.sky.colors()
     camera = CameraParams(
         lookfrom=_f32(c.lookfrom), lookat=_f32(c.lookat), vup=_f32(c.vup), vfov=_f32(c.vfov),
         defocus_angle=_f32(c.defocus_angle), focus_dist=_f32(c.focus_dist),
@@ -190,21 +195,6 @@ def scene_params(scene: Scene, *, defocus: bool | None = None) -> SceneParams:
         sky=SkyParams(_f32(bottom), _f32(top)),
         kind=tuple(int(k) for k in codes),
     )
-
-
-def _to_frame(obj, rotation, origin):
-    """``frames.to_frame`` in traced jnp: points move and turn, vectors turn, scalars stay."""
-    changes = {}
-    for f in dataclasses.fields(obj):
-        if f.metadata.get("static"):
-            continue
-        x, kind = getattr(obj, f.name), frames.frame_of(type(obj), f.name)
-        if kind == frames.POINT:
-            x = (x - origin) @ rotation.T
-        elif kind == frames.VECTOR:
-            x = x @ rotation.T
-        changes[f.name] = x
-    return dataclasses.replace(obj, **changes)
 
 
 def camera_and_world(params: SceneParams) -> tuple[Camera, World]:
@@ -223,71 +213,13 @@ def camera_and_world(params: SceneParams) -> tuple[Camera, World]:
     codes = np.asarray(params.kind, np.int32)
     world = World(
         shapes=tuple(
-            _to_frame(params.shapes[key], rotation, origin)
-            for key in SHAPES
-            if key in params.shapes
+            to_frame(params.shapes[key], rotation, origin) for key in SHAPES if key in params.shapes
         ),
         materials=Materials(jnp.asarray(codes), params.materials),
         sky=Sky(params.sky.bottom, params.sky.top, rotation[:, 1]),  # where the world's +y went
         kinds=material_kinds.present(codes),
     )
-    return _to_frame(camera, rotation, origin), world
-
-
-def fresnel_weight(world: World, rec, direction, refracted) -> jax.Array:
-    """``R / sg(R)`` where glass reflected, ``(1 - R) / sg(1 - R)`` where it refracted (``R``
-    the chance of reflecting: 1 under total internal reflection, else Schlick's): exactly 1 in
-    value, with the derivative of the choice, ``R' / R`` or ``-R' / (1 - R)``."""
-    index = jnp.maximum(rec.index, 0)
-    ri_material = world.materials.params["refraction_index"][index]
-    ri = jnp.where(rec.front_face, 1.0 / ri_material, ri_material)
-    cos_theta = jnp.minimum(dot(-unit(direction), rec.normal), 1.0)
-    sin_theta = jnp.sqrt(jnp.maximum(0.0, 1.0 - cos_theta * cos_theta))
-    p_reflect = jnp.where(ri * sin_theta > 1.0, 1.0, reflectance(cos_theta, ri))
-    p = jnp.where(refracted, 1.0 - p_reflect, p_reflect)
-    # Clamped so the branch never taken has no 0/0 (and no NaN in its zero cotangent).
-    return p / jax.lax.stop_gradient(jnp.maximum(p, 1e-12))
-
-
-def bounce_differentiable(world: World, key: jax.Array, path: Path):
-    """``trace.bounce``, step for step, with the derivative of the Fresnel choice added (see
-    ``fresnel_weight``): ``(next_path, radiance, done)`` for one path."""
-    rec = world.nearest(world.shapes, path.ray, Interval(), path.leaving, path.inside, False)
-    sky = path.throughput * sky_color(world.sky, path.ray.direction)
-    out = scatter(key, world.materials, path.ray.direction, rec, world.kinds)
-    attenuation = out.attenuation
-    if "dielectric" in world.kinds:  # static: a scene without glass computes none of this
-        glass = world.materials.kind[jnp.maximum(rec.index, 0)] == material_kinds.code("dielectric")
-        weight = fresnel_weight(world, rec, path.ray.direction, out.refracted)
-        attenuation = attenuation * jnp.where(glass, weight, 1.0)
-    depth = path.depth - 1
-    done = ~rec.hit | ~out.scattered | (depth <= 0)
-    light = emitted(world.materials, rec, world.kinds)
-    surface = jnp.zeros_like(sky) if light is None else path.throughput * light
-    radiance = jnp.where(rec.hit, surface, sky)
-    inside_next = ~rec.front_face ^ out.refracted
-    next_path = Path(
-        Ray(rec.p, out.direction), rec.index, inside_next, path.throughput * attenuation, depth
-    )
-    return next_path, radiance, done
-
-
-def ray_color_fixed(world: World, key: jax.Array, ray: Ray, max_depth: int) -> jax.Array:
-    """``trace.ray_color`` as a ``scan`` of exactly ``max_depth`` bounces (bounce ``b`` with
-    ``fold_in(key, b)``, as there): ``[3]``. A path that ended is carried unchanged and adds
-    nothing."""
-
-    def step(carry, b):
-        path, radiance, alive = carry
-        next_path, gathered, done = bounce_differentiable(world, jax.random.fold_in(key, b), path)
-        radiance = radiance + jnp.where(alive, gathered, 0.0)
-        keep = alive & ~done
-        path = jax.tree.map(lambda new, old: jnp.where(keep, new, old), next_path, path)
-        return (path, radiance, keep), None
-
-    start = (camera_path(ray, max_depth), jnp.zeros_like(ray.direction), jnp.bool_(True))
-    (_, radiance, _), _ = jax.lax.scan(step, start, jnp.arange(max_depth, dtype=jnp.int32))
-    return radiance
+    return to_frame(camera, rotation, origin), world
 
 
 def render_differentiable(
@@ -297,6 +229,7 @@ def render_differentiable(
     max_depth: int,
     *,
     checkpoint: bool = True,
+    camera_edges: bool = False,
 ) -> jax.Array:
     """The linear image ``[H, W, 3]`` of ``params`` (in their float type, float32 unless they
     were cast), differentiable in every float.
@@ -305,29 +238,24 @@ def render_differentiable(
     at the same scene the two agree up to rounding (this one changes frame in float32).
     ``samples_per_pixel`` and ``max_depth`` are static. ``checkpoint=False`` stores every
     sample's every bounce for the backward pass instead of recomputing them: faster, and memory
-    grows with ``spp x max_depth`` (see ``gradient_memory``). Jit the caller (``jax.jit`` of a
+    grows with ``spp x max_depth`` (see ``gradient_memory``). ``camera_edges=True``: the image
+    filtered by a tent over each pixel, whose gradient with respect to the camera's direction
+    and zoom includes the edges (see ``_warped``; no defocus). Jit the caller (``jax.jit`` of a
     ``jax.value_and_grad``); this function is not jitted itself.
     """
-    spp, depth = _counts(samples_per_pixel, max_depth)
+    spp = whole_at_least("samples_per_pixel", samples_per_pixel)
+    depth = whole_at_least("max_depth", max_depth)
+    if camera_edges:
+        return _warped(params, key, spp, depth)
     camera, world = camera_and_world(params)
     width, height = camera.image_width, camera.image_height
-    pixel = jnp.arange(width * height, dtype=jnp.int32)
 
-    def one_sample(pixel, sample):
-        k_camera, k_path = sample_keys(key, pixel, sample)
+    def sample(pixel, s):
+        k_camera, k_path = sample_keys(key, pixel, s)
         ray = get_ray(camera, k_camera, pixel % width, pixel // width)
-        return ray_color_fixed(world, k_path, ray, depth)
+        return ray_color(world, k_path, ray, depth, differentiable=True)
 
-    def add_sample(total, sample):
-        return total + jax.vmap(one_sample, in_axes=(0, None))(pixel, sample), None
-
-    if checkpoint:
-        add_sample = jax.checkpoint(add_sample)
-    total, _ = jax.lax.scan(
-        add_sample,
-        jnp.zeros((width * height, 3), world.dtype),
-        jnp.arange(spp, dtype=jnp.int32),
-    )
+    total = sample_image(sample, width * height, spp, checkpoint=checkpoint)
     return (total / spp).reshape(height, width, 3)
 
 
@@ -367,11 +295,10 @@ def _world_camera(c: CameraParams) -> Camera:
     )  # fmt: skip
 
 
-def render_warped(
-    params: SceneParams, key: jax.Array, samples_per_pixel: int, max_depth: int
-) -> jax.Array:
+def _warped(params: SceneParams, key: jax.Array, spp: int, depth: int) -> jax.Array:
     """The image ``[H, W, 3]`` filtered by a tent over each pixel, whose gradient with respect
-    to the camera's *direction and zoom* (``lookat``, ``vup``, ``vfov``) includes the edges.
+    to the camera's *direction and zoom* (``lookat``, ``vup``, ``vfov``) includes the edges
+    (``render_differentiable(..., camera_edges=True)``).
 
     Turning or zooming a camera about a fixed ``lookfrom`` moves no ray relative to the scene:
     the same rays land on other pixels. So the rays are drawn from the camera with its
@@ -384,9 +311,11 @@ def render_warped(
     scene; moving ``lookfrom`` (parallax) or the balls would need the general method, so here
     their gradients are the per-sample ones of ``render_differentiable``. Needs no defocus.
     """
-    spp, depth = _counts(samples_per_pixel, max_depth)
     if params.camera.defocus:
-        raise ValueError("render_warped: a camera with defocus moves its rays; use defocus=False")
+        raise ValueError(
+            "camera_edges: a camera with defocus moves its rays; use scene_params(..., "
+            "defocus=False)"
+        )
     fixed = dataclasses.replace(params, camera=jax.lax.stop_gradient(params.camera))
     kernel_camera, world = camera_and_world(fixed)  # the world's floats keep their gradients
     c = params.camera
@@ -394,14 +323,13 @@ def render_warped(
     width, height = c.image_width, c.image_height
     # Sample cells cover the image and a border one pixel wide: a pixel's tent reaches that far.
     cells_w, cells_h = width + 2, height + 2
-    cell = jnp.arange(cells_w * cells_h, dtype=jnp.int32)
 
     def warp(ab):
         return _direction_to_pixel(live, _pixel_to_direction(still, ab))
 
-    def one_sample(cell, sample):
-        k_camera, k_path = sample_keys(key, cell, sample)
-        jitter = jax.random.uniform(k_camera, (2,), world.dtype) - 0.5
+    def sample(cell, s):
+        k_camera, k_path = sample_keys(key, cell, s)
+        jitter = rng.uniform(k_camera, 2, world.dtype) - 0.5
         ab = jnp.stack([cell % cells_w - 1, cell // cells_w - 1]).astype(world.dtype) + jitter
         direction = (
             kernel_camera.pixel00_loc
@@ -409,7 +337,8 @@ def render_warped(
             + ab[1] * kernel_camera.pixel_delta_v
             - kernel_camera.center
         )
-        radiance = ray_color_fixed(world, k_path, Ray(kernel_camera.center, direction), depth)
+        ray = Ray(kernel_camera.center, direction)
+        radiance = ray_color(world, k_path, ray, depth, differentiable=True)
         moved = warp(ab)
         jacobian = jnp.abs(jnp.linalg.det(jax.jacfwd(warp)(ab)))
         # Splat onto the four pixels whose tents cover the moved point: their weights sum to 1,
@@ -422,24 +351,8 @@ def render_warped(
         target = jnp.where(inside, j * width + i, width * height)  # outside: dropped
         return target, weight[:, None] * radiance
 
-    def add_sample(total, sample):
-        target, contribution = jax.vmap(one_sample, in_axes=(0, None))(cell, sample)
-        total = total.at[target.reshape(-1)].add(contribution.reshape(-1, 3), mode="drop")
-        return total, None
-
-    total, _ = jax.lax.scan(
-        jax.checkpoint(add_sample),
-        jnp.zeros((width * height, 3), world.dtype),
-        jnp.arange(spp, dtype=jnp.int32),
-    )
+    total = sample_image(sample, cells_w * cells_h, spp, checkpoint=True, splat=width * height)
     return (total / spp).reshape(height, width, 3)
-
-
-def _counts(spp, depth) -> tuple[int, int]:
-    for name, value in (("samples_per_pixel", spp), ("max_depth", depth)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
-    return int(spp), int(depth)
 
 
 # --- memory -----------------------------------------------------------------------------------
@@ -512,13 +425,9 @@ __all__ = [
     "GradientMemory",
     "SceneParams",
     "SkyParams",
-    "bounce_differentiable",
     "camera_and_world",
-    "fresnel_weight",
     "gradient_memory",
-    "ray_color_fixed",
     "render_differentiable",
-    "render_warped",
     "scene_params",
 ]
 

@@ -8,10 +8,11 @@
   image, starting from grey 0.5, to within ``ALBEDO_TOLERANCE`` (1%, relative, every channel).
 * ``camera_problem``: the same balls; recover the camera's ``vfov`` and ``lookat`` from a start
   6 degrees too wide and looking off to the side, to within ``VFOV_TOLERANCE`` degrees and
-  ``LOOKAT_TOLERANCE`` scene units. Its renders are ``render_warped``: with the per-sample
-  gradient of ``render_differentiable``, which misses the edges, this fit walks away. ``lookat`` is only defined up to sliding along the line of
-  sight (any point on it gives the same picture), so its depth is held at the target's and the
-  fit moves it in the other two directions.
+  ``LOOKAT_TOLERANCE`` scene units. Its renders are ``render_differentiable(...,
+  camera_edges=True)``: with the per-sample gradient, which misses the edges, this fit walks
+  away. ``lookat`` is only defined up to sliding along the line of sight (any point on it gives
+  the same picture), so its depth is held at the target's and the fit moves it in the other two
+  directions.
 
 Both targets are rendered with the key the fit uses (common random numbers): the loss is then a
 fixed, deterministic function of the parameters, zero exactly at the answer.
@@ -27,16 +28,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .differentiable import (
-    SceneParams,
-    _counts,
-    render_differentiable,
-    render_warped,
-    scene_params,
-)
+from .differentiable import SceneParams, render_differentiable, scene_params
 from .material import Lambertian
 from .scene import CameraSettings, GradientSky, Scene
 from .sphere import Sphere
+from .validate import whole_at_least
 
 
 class Adam(NamedTuple):
@@ -90,7 +86,7 @@ def fit(
     max_depth: int = 4,
     loss: Callable[[jax.Array, jax.Array], jax.Array] = mse,
     project: Callable[[dict], dict] | None = None,
-    render: Callable = render_differentiable,
+    camera_edges: bool = False,
     final_rate: float = 0.05,
 ) -> Fit:
     """Gradient descent (Adam) on the parameters ``learning_rate`` names (dotted names, each
@@ -100,8 +96,8 @@ def fit(
     Every step renders with the same ``key`` (common random numbers: the loss is then a fixed
     function of the parameters, zero where they equal those that rendered ``target`` with that
     key). ``project`` maps ``{name: array}`` back into the valid range after each step (e.g.
-    albedos into [0, 1]). ``render`` is ``render_differentiable`` or ``render_warped`` (whose
-    camera gradient sees edges). The rates decay geometrically to ``final_rate`` times their
+    albedos into [0, 1]). ``camera_edges``: render with ``render_differentiable(...,
+    camera_edges=True)``, whose camera gradient sees edges. The rates decay geometrically to ``final_rate`` times their
     start by the last step, so the fit settles instead of circling the answer. One step
     compiles once; the rest reuse it.
     """
@@ -113,8 +109,8 @@ def fit(
         rate = learning_rate[name]
         if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0):
             raise ValueError(f"learning_rate[{name!r}]: must be a number > 0, got {rate!r}")
-    _counts(steps, 1)
-    step = _fit_step(samples_per_pixel, max_depth, loss, project, render)
+    whole_at_least("steps", steps)
+    step = _fit_step(samples_per_pixel, max_depth, loss, project, camera_edges)
     free = {name: params.get(name) for name in names}
     zeros = jax.tree.map(jnp.zeros_like, free)
     state = Adam(zeros, zeros, jnp.int32(0))
@@ -128,9 +124,12 @@ def fit(
 
 
 @functools.lru_cache(maxsize=16)
-def _fit_step(spp, depth, loss, project, render):
+def _fit_step(spp, depth, loss, project, camera_edges):
     def objective(free, params, target, key):
-        return loss(render(params.replace(**free), key, spp, depth), target)
+        image = render_differentiable(
+            params.replace(**free), key, spp, depth, camera_edges=camera_edges
+        )
+        return loss(image, target)
 
     @jax.jit
     def step(free, state, params, target, key, rates):
@@ -183,18 +182,23 @@ def balls_scene(image_width: int = 64, albedos=TRUE_ALBEDOS) -> Scene:
     return Scene(camera, (floor,) + balls, GradientSky())
 
 
-def _problem(scene, changes, truth_names, spp, depth, seed, render) -> Problem:
-    _counts(spp, depth)
+def _problem(scene, changes, truth_names, spp, depth, seed, camera_edges) -> Problem:
+    whole_at_least("samples_per_pixel", spp)
+    whole_at_least("max_depth", depth)
     truth_params = scene_params(scene)
     key = jax.random.key(seed)
-    target = _jitted(render)(truth_params, key, spp, depth)
+    target = jitted_render(camera_edges=camera_edges)(truth_params, key, spp, depth)
     truth = {name: truth_params.get(name) for name in truth_names}
     return Problem(truth_params.replace(**changes), target, key, truth, spp, depth)
 
 
 @functools.cache
-def _jitted(render):
-    return jax.jit(render, static_argnums=(2, 3))
+def jitted_render(*, camera_edges: bool = False) -> Callable:
+    """``render_differentiable(params, key, spp, max_depth, camera_edges=...)`` jitted, with
+    ``spp`` and ``max_depth`` static: compiled once per image size and counts."""
+    return jax.jit(
+        functools.partial(render_differentiable, camera_edges=camera_edges), static_argnums=(2, 3)
+    )
 
 
 def albedo_problem(
@@ -207,7 +211,7 @@ def albedo_problem(
     start[1:] = START_ALBEDO
     return _problem(
         scene, {"materials.albedo": start}, ("materials.albedo",), samples_per_pixel, max_depth,
-        seed, render_differentiable,
+        seed, False,
     )  # fmt: skip
 
 
@@ -217,14 +221,15 @@ def camera_problem(
     max_depth: int = 4,
     seed: int = 0,
     *,
-    warped: bool = True,
+    camera_edges: bool = True,
 ) -> Problem:
     """Recover the camera's ``vfov`` and ``lookat`` from a target image, starting from
-    ``START_VFOV`` and ``START_LOOKAT`` (the balls' albedos are known)."""
+    ``START_VFOV`` and ``START_LOOKAT`` (the balls' albedos are known). ``camera_edges``: see
+    ``render_differentiable``."""
     changes = {"camera.vfov": START_VFOV, "camera.lookat": START_LOOKAT}
     return _problem(
         balls_scene(image_width), changes, ("camera.vfov", "camera.lookat"), samples_per_pixel,
-        max_depth, seed, render_warped if warped else render_differentiable,
+        max_depth, seed, camera_edges,
     )  # fmt: skip
 
 
@@ -266,7 +271,7 @@ def fit_camera(
     vfov_rate: float = 0.5,
     lookat_rate: float = 0.02,
     *,
-    warped: bool = True,
+    camera_edges: bool = True,
 ) -> Fit:
     """``fit`` of ``vfov`` (degrees) and ``lookat``, whose depth along z is held at the start's
     (sliding ``lookat`` along the line of sight changes nothing, so it is not asked)."""
@@ -281,7 +286,7 @@ def fit_camera(
         learning_rate={"camera.vfov": vfov_rate, "camera.lookat": lookat_rate}, steps=steps,
         samples_per_pixel=problem.samples_per_pixel, max_depth=problem.max_depth,
         project=_Project(project, "camera", depth),
-        render=render_warped if warped else render_differentiable,
+        camera_edges=camera_edges,
     )  # fmt: skip
 
 
@@ -315,5 +320,6 @@ __all__ = [
     "fit",
     "fit_albedos",
     "fit_camera",
+    "jitted_render",
     "mse",
 ]

@@ -50,15 +50,23 @@ def frame_of(cls, name: str) -> str:
     raise KeyError(f"{cls.__name__} has no field {name!r}")
 
 
-def to_frame(obj, rotation: np.ndarray, origin: np.ndarray, cast=np.asarray):
-    """``obj`` (a dataclass of float64 arrays) in the frame whose axes are the rows of
-    ``rotation`` and whose origin is ``origin`` (world coordinates), each leaf passed through
-    ``cast``. Computed in float64 NumPy: this is the step float32 cannot do."""
+def to_frame(obj, rotation, origin, cast=None):
+    """``obj`` (a dataclass of arrays) in the frame whose axes are the rows of ``rotation`` and
+    whose origin is ``origin`` (world coordinates), each leaf passed through ``cast`` (default:
+    kept as computed).
+
+    Given NumPy ``rotation`` and ``origin`` it computes in float64 NumPy on the host: this is
+    the step float32 cannot do (``world.prepare``). Given JAX arrays it computes in their own
+    type with JAX operations, so that a gradient goes through the change of frame
+    (``differentiable.camera_and_world``)."""
+    host = isinstance(rotation, np.ndarray) and isinstance(origin, np.ndarray)
+    cast = (lambda x: x) if cast is None else cast
     changes = {}
     for f in dataclasses.fields(obj):
         if f.metadata.get("static"):
             continue
-        x = np.asarray(getattr(obj, f.name), np.float64)
+        x = getattr(obj, f.name)
+        x = np.asarray(x, np.float64) if host else x
         kind = frame_of(type(obj), f.name)
         if kind == POINT:
             x = (x - origin) @ rotation.T

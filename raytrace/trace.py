@@ -99,33 +99,28 @@ def bounce(
     return next_path, radiance, done
 
 
-def ray_color(
+def path_radiance(
     world: World, key: jax.Array, ray: Ray, max_depth: int, *, differentiable: bool = False
-) -> jax.Array:
-    """The radiance ``[3]`` along one camera ray, up to ``max_depth`` segments.
-
-    Bounce ``b`` draws its random numbers from ``fold_in(key, b)``, so no key is used twice.
-    ``differentiable`` (static): a ``scan`` of exactly ``max_depth`` bounces (a path that ended
-    is carried unchanged and adds nothing), each ``bounce(..., differentiable=True)``; the same
-    radiance, and reverse-mode ``jax.grad`` goes through it. ``max_depth`` is then static.
-    """
+) -> tuple[jax.Array, jax.Array]:
+    """``(radiance [3], segments)``: what ``ray_color`` returns, and how many segments the path
+    traced (int32)."""
     path = camera_path(ray, max_depth)
     if differentiable:
 
         def fixed_step(carry, b):
-            path, radiance, alive = carry
+            path, radiance, alive, segments = carry
             next_path, gathered, done = bounce(
                 world, rng.fold_in(key, b), path, differentiable=True
             )
             radiance = radiance + jnp.where(alive, gathered, 0.0)
             keep = alive & ~done
             path = jax.tree.map(lambda new, old: jnp.where(keep, new, old), next_path, path)
-            return (path, radiance, keep), None
+            return (path, radiance, keep, segments + alive), None
 
-        start = (path, jnp.zeros_like(ray.direction), jnp.bool_(True))
+        start = (path, jnp.zeros_like(ray.direction), jnp.bool_(True), jnp.int32(0))
         steps = jnp.arange(max_depth, dtype=jnp.int32)
-        (_, radiance, _), _ = jax.lax.scan(fixed_step, start, steps)
-        return radiance
+        (_, radiance, _, segments), _ = jax.lax.scan(fixed_step, start, steps)
+        return radiance, segments
 
     def keep_going(state):
         _, _, done, _ = state
@@ -137,8 +132,21 @@ def ray_color(
         return path, radiance + gathered, done, b + 1
 
     start = (path, jnp.zeros_like(ray.direction), path.depth <= 0, jnp.int32(0))
-    _, radiance, _, _ = jax.lax.while_loop(keep_going, step, start)
-    return radiance
+    _, radiance, _, segments = jax.lax.while_loop(keep_going, step, start)
+    return radiance, segments
+
+
+def ray_color(
+    world: World, key: jax.Array, ray: Ray, max_depth: int, *, differentiable: bool = False
+) -> jax.Array:
+    """The radiance ``[3]`` along one camera ray, up to ``max_depth`` segments.
+
+    Bounce ``b`` draws its random numbers from ``fold_in(key, b)``, so no key is used twice.
+    ``differentiable`` (static): a ``scan`` of exactly ``max_depth`` bounces (a path that ended
+    is carried unchanged and adds nothing), each ``bounce(..., differentiable=True)``; the same
+    radiance, and reverse-mode ``jax.grad`` goes through it. ``max_depth`` is then static.
+    """
+    return path_radiance(world, key, ray, max_depth, differentiable=differentiable)[0]
 
 
 def sample_keys(key: jax.Array, pixel, sample) -> tuple[jax.Array, jax.Array]:
@@ -154,42 +162,56 @@ def sample_keys(key: jax.Array, pixel, sample) -> tuple[jax.Array, jax.Array]:
 
 
 def sample_image(
-    sample: Callable[[jax.Array, jax.Array], jax.Array],
+    sample: Callable[[jax.Array, jax.Array], object],
     n_pixels: int,
     samples_per_pixel: int,
     *,
     first_sample=0,
-    dtype=jnp.float32,
     checkpoint: bool = False,
     splat: int | None = None,
-) -> jax.Array:
+):
     """The one loop over pixels and samples: the sum over sample numbers ``s = first_sample,
-    ..., first_sample + samples_per_pixel - 1`` of ``sample(pixel, s)`` for every pixel,
-    ``[n_pixels, 3]`` (divide by the count for the mean).
+    ..., first_sample + samples_per_pixel - 1`` of ``sample(pixel, s)`` for every pixel (a
+    radiance ``[3]``, or any pytree of arrays: summed leaf by leaf, each ``[n_pixels, ...]``;
+    divide by the count for the mean).
 
     Each pass is ``vmap`` over the pixels of one sample number (readable, and what XLA can
     vectorise); the passes are a ``scan``, so memory is one pass whatever the count
     (``samples_per_pixel`` is static). ``checkpoint``: the scan's body is ``jax.checkpoint``-ed,
-    so a reverse-mode gradient keeps only the image between passes and recomputes a pass on the
+    so a reverse-mode gradient keeps only the sums between passes and recomputes a pass on the
     way back. ``splat``: ``sample(item, s)`` returns ``(targets [k], values [k, 3])`` to add
-    into an image of ``splat`` pixels instead (targets out of range are dropped), for items that
-    are not pixels (``differentiable.render_warped``'s sample cells).
+    into an image ``[splat, 3]`` instead (targets out of range are dropped), for items that are
+    not pixels (``render_differentiable(..., camera_edges=True)``'s sample cells).
     """
     items = jnp.arange(n_pixels, dtype=jnp.int32)
-    size = n_pixels if splat is None else splat
+    numbers = jnp.asarray(first_sample, jnp.int32) + jnp.arange(samples_per_pixel, dtype=jnp.int32)
+    one_pass = jax.vmap(sample, in_axes=(0, None))
 
     def add_pass(total, s):
-        out = jax.vmap(sample, in_axes=(0, None))(items, s)
+        out = one_pass(items, s)
         if splat is None:
-            return total + out, None
+            return jax.tree.map(jnp.add, total, out), None
         targets, values = out
         return total.at[targets.reshape(-1)].add(values.reshape(-1, 3), mode="drop"), None
 
+    if splat is None:
+        shapes = jax.eval_shape(one_pass, items, numbers[0])
+        start = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+    else:
+        _, values = jax.eval_shape(one_pass, items, numbers[0])
+        start = jnp.zeros((splat, 3), values.dtype)
     if checkpoint:
         add_pass = jax.checkpoint(add_pass)
-    numbers = jnp.asarray(first_sample, jnp.int32) + jnp.arange(samples_per_pixel, dtype=jnp.int32)
-    total, _ = jax.lax.scan(add_pass, jnp.zeros((size, 3), dtype), numbers)
+    total, _ = jax.lax.scan(add_pass, start, numbers)
     return total
 
 
-__all__ = ["Path", "bounce", "camera_path", "ray_color", "sample_image", "sample_keys"]
+__all__ = [
+    "Path",
+    "bounce",
+    "camera_path",
+    "path_radiance",
+    "ray_color",
+    "sample_image",
+    "sample_keys",
+]

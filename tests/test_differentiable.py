@@ -172,7 +172,7 @@ def test_silhouettes_give_no_gradient(key):
 
 def test_the_warped_camera_sees_its_edges():
     """Zooming (``vfov``) shrinks the black ball on the image. ``render_differentiable`` has no
-    gradient for it (the test above); ``render_warped`` moves its samples with the camera and
+    gradient for it (the test above); ``camera_edges=True`` moves its samples with the camera and
     gets the derivative of the covered area, averaged over independent keys."""
     params = d.scene_params(_black_ball())
     r, distance = 0.5, 3.0
@@ -182,7 +182,11 @@ def test_the_warped_camera_sees_its_edges():
         return math.pi * rho**2 / 32**2
 
     true = -(covered(40.01) - covered(39.99)) / 0.02  # brighter as the ball shrinks
-    grad = jax.jit(jax.grad(lambda p, k: jnp.mean(d.render_warped(p, k, 16, 2))))
+
+    def warped(p, k):
+        return jnp.mean(d.render_differentiable(p, k, 16, 2, camera_edges=True))
+
+    grad = jax.jit(jax.grad(warped))
     keys = jax.random.split(jax.random.key(5), 6)
     g = np.array([float(grad(params, k).get("camera.vfov")) for k in keys])
     stderr = g.std() / math.sqrt(len(g))

@@ -118,6 +118,69 @@ def test_an_unknown_material_type_names_the_kinds_in_the_table(light_kind):
         scene_from_dict(doc)
 
 
+# --- a new material kind with a random choice: its gradient comes from its own chance --------
+
+
+@dataclasses.dataclass(frozen=True)
+class Soot:
+    """Lambertian, except that a ray is absorbed outright with chance ``absorb``: a discrete
+    random choice, which the kind reports in ``Scattered.chance`` (the gradient needs it)."""
+
+    albedo: tuple = dataclasses.field(metadata={"check": "color"})
+    absorb: float = dataclasses.field(metadata={"check": "nonnegative"})
+
+
+def _soot_scatter(samples, ray_direction, rec, params):
+    absorbed = samples.uniform < params["absorb"]
+    direction = rec.normal + samples.unit_vector
+    chance = jnp.where(absorbed, params["absorb"], 1.0 - params["absorb"])
+    return kinds.Scattered(direction, params["albedo"], ~absorbed, jnp.bool_(False), chance)
+
+
+SOOT = kinds.MaterialKind("soot", Soot, _soot_scatter, samples=("unit_vector", "uniform"))
+
+
+@pytest.fixture
+def soot_kind():
+    rt.register_material(SOOT)
+    yield SOOT
+    kinds.unregister_material(SOOT.name)
+
+
+def test_a_new_random_choice_gets_an_unbiased_gradient(soot_kind):
+    """The expected image is ``(1 - absorb)`` times the matte one, so it falls linearly as
+    ``absorb`` grows; every sample's colour jumps where its random number crosses ``absorb``, so
+    the per-sample derivative alone is 0. With the kind's own ``chance`` the renderer adds the
+    choice's score: over independent keys the gradient's mean matches a central difference of
+    the mean image (step 0.05, wide enough to average the jumps). Nothing in ``differentiable``
+    or ``trace`` names the kind."""
+    from raytrace import differentiable as d
+
+    scene = Scene(
+        CameraSettings(image_width=12, aspect_ratio=1.0, vfov=40.0, lookfrom=(0.0, 0.0, 3.0),
+                       lookat=(0.0, 0.0, 0.0)),
+        (rt.Sphere((0.0, 0.0, 0.0), 0.9, Soot((0.8, 0.6, 0.4), 0.3)),),
+        rt.GradientSky(),
+    )  # fmt: skip
+    params = d.scene_params(scene)
+    name, h = "materials.absorb", 0.05
+
+    def loss(p, key):
+        return jnp.mean(d.render_differentiable(p, key, 16, 3))
+
+    grad, value = jax.jit(jax.grad(loss)), jax.jit(loss)
+    keys = jax.random.split(jax.random.key(13), 8)
+    plus, minus = params.replace(**{name: [0.3 + h]}), params.replace(**{name: [0.3 - h]})
+    ad = np.asarray([float(grad(params, k).get(name)[0]) for k in keys])
+    fd = np.asarray([(float(value(plus, k)) - float(value(minus, k))) / (2 * h) for k in keys])
+    stderr = np.hypot(ad.std(), fd.std()) / np.sqrt(len(keys))
+    assert ad.mean() < -5 * ad.std() / np.sqrt(len(keys))  # darker as more is absorbed
+    assert abs(ad.mean() - fd.mean()) < 4 * stderr, (ad, fd)
+    # ... and the image itself is the wavefront's: the weight is exactly 1.
+    image = jax.jit(d.render_differentiable, static_argnums=(2, 3))(params, jax.random.key(1), 4, 3)
+    np.testing.assert_allclose(image, rt.render(None, scene, jax.random.key(1), 4, 3), atol=1e-4)
+
+
 # --- a new shape kind: planes (tests/plane_shape.py) -------------------------------------------
 
 
@@ -158,7 +221,7 @@ def test_planes_and_spheres_share_one_nearest_hit_and_one_numbering(plane_kind, 
     assert np.all(image[7:9, 7:9] == 0.0)  # the centre of the view is on the ball
     corner = image[0, 0]
     assert 0.3 < corner.mean() <= 0.5 + 1e-6  # the floor, a little shadowed by the ball
-    fresh = rt.render_per_ray(None, scene, key)  # the readable renderer asks the same query
+    fresh = rt.render(None, scene, key, renderer="per_ray")  # the readable one asks the same
     np.testing.assert_allclose(np.asarray(fresh), image, atol=1e-6)
 
 
