@@ -6,11 +6,9 @@ Importing raytrace changes no JAX setting. To render on every CPU core, call
 
 from ._devices import use_all_cpu_cores as use_all_cpu_cores
 from .batch import cameras_from_json as cameras_from_json
-from .batch import loop_render as loop_render
 from .batch import orbit_cameras as orbit_cameras
 from .batch import read_manifest as read_manifest
-from .batch import render_seeds as render_seeds
-from .batch import render_views as render_views
+from .batch import render_batch as render_batch
 from .batch import write_frames as write_frames
 from .cache import enable_compilation_cache as enable_compilation_cache
 from .camera import Camera as Camera
@@ -20,7 +18,6 @@ from .camera import image_height_for as image_height_for
 from .camera import initialize as initialize
 from .differentiable import SceneParams as SceneParams
 from .differentiable import render_differentiable as render_differentiable
-from .differentiable import render_warped as render_warped
 from .differentiable import scene_params as scene_params
 from .hittable import HitRecord as HitRecord
 from .hittable import Interval as Interval
@@ -32,19 +29,17 @@ from .image import save_linear as save_linear
 from .image import save_png as save_png
 from .image import show as show
 from .image import to_uint8 as to_uint8
-from .interactive import interactive as interactive
 from .kinds import MaterialKind as MaterialKind
 from .kinds import register_material as register_material
 from .kinds import scatter as scatter
+from .live import interactive as interactive
 from .material import reflect as reflect
 from .material import reflectance as reflectance
 from .material import refract as refract
 from .ray import Ray as Ray
 from .ray import at as at
-from .render import render as render
-from .render import render_batch as render_batch
-from .render import render_per_ray as render_per_ray
-from .render import render_with_stats as render_with_stats
+from .rendering import render as render
+from .rendering import render_with_stats as render_with_stats
 from .scene import BUILTIN_SCENES as BUILTIN_SCENES
 from .scene import CameraSettings as CameraSettings
 from .scene import ConstantSky as ConstantSky
@@ -60,6 +55,7 @@ from .scene import load_scene as load_scene
 from .scene import save_scene as save_scene
 from .trace import ray_color as ray_color
 from .versions import check_pinned as check_pinned
+from .wavefront import RenderStats as RenderStats
 from .world import World as World
 from .world import camera_from_settings as camera_from_settings
 from .world import prepare as prepare

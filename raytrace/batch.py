@@ -1,22 +1,18 @@
 """Batches: many cameras, or many seeds, rendered in one jitted call, and the frames they make.
 
-``render.render_batch`` traces a stack of cameras (a :class:`Camera` whose leaves have a leading
-axis ``B``; one image size) side by side in one wavefront kernel, camera ``b`` drawing from
-``fold_in(key, b)``. This module makes such stacks and uses them:
+``render_batch`` traces a stack of cameras (a :class:`Camera` whose leaves have a leading axis
+``B``; one image size) side by side in one wavefront kernel, camera ``b`` drawing from
+``fold_in(key, b)`` (or its own key), and splits work past ``MAX_SAMPLES`` samples into calls by
+itself. This module makes such stacks and uses them:
 
-* ``orbit_cameras``: ``n`` views circling the scene's ``lookat`` about the ``vup`` axis ``a``.
-  The offset ``lookfrom - lookat = h a + r`` splits into a height ``h`` along ``a`` and a radial
-  part ``r``; view ``k`` turns ``r`` by ``theta_k = 2 pi k / n`` (Rodrigues, with ``r`` normal to
-  ``a``: ``cos(theta) r + sin(theta) a x r``), so distance and height stay and view 0 is the
-  scene's own camera;
+* ``Orbit`` and ``orbit_cameras``: views circling the scene's ``lookat`` about the ``vup`` axis
+  ``a`` (the live camera's sliders turn the same orbit);
 * ``cameras_from_json``: a list of camera objects with the scene format's ``camera`` keys;
-* ``render_seeds``: one camera under many seeds at once (spp sweeps, noise estimates);
+* ``render_batch(camera, scene, keys=...)``: one camera under many keys or seeds at once (spp
+  sweeps, noise estimates);
 * ``write_frames``: a PNG per frame, an animated GIF and a contact sheet (each optional), the
   linear frames (``.npy``, OpenEXR with the ``exr`` extra) and a JSON manifest;
-* ``render_views``: the frames of a list of camera settings, split into calls of fewer than
-  ``MAX_SAMPLES`` samples by itself; ``run_batch``: that and ``write_frames`` together (what
-  ``raytrace batch`` does);
-* ``loop_render``: the same frames one ``render`` at a time, the baseline a batch is timed against.
+  ``run_batch``: ``render_batch`` and ``write_frames`` together (what ``raytrace batch`` does).
 
 The manifest (``<name>.json``, format ``raytrace-batch/1``) lists, per frame, its files, its
 camera (the scene format's keys), its samples per pixel, the seed and the key it drew from, and
@@ -44,17 +40,18 @@ from jax.typing import ArrayLike
 
 from .camera import Camera
 from .image import save_png, to_uint8
-from .render import Progress, RenderStats, render, render_prepared
 from .scene import (
     CameraSettings,
     Scene,
     SceneError,
-    _camera_from_dict,
-    _suggest,
+    camera_from_dict,
     read_json_file,
     scene_to_dict,
+    suggest,
     write_atomic,
 )
+from .validate import MAX_SAMPLES, is_whole, render_counts, whole_at_least
+from .wavefront import Progress, RenderStats, trace_prepared
 from .world import camera_from_settings, prepare
 
 # The keys a camera object in a cameras list may set: where it looks from and how it sees, and
@@ -84,30 +81,69 @@ def stack_cameras(cameras: Sequence[Camera]) -> Camera:
     return jax.tree.map(lambda *x: np.stack([np.asarray(v, np.float64) for v in x]), *cameras)
 
 
-def _count(name: str, n) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"{name} must be a whole number >= 1, got {n!r}")
-    return int(n)
+def _rotate(v: np.ndarray, axis: np.ndarray, theta: float) -> np.ndarray:
+    """``v`` turned by ``theta`` about the unit ``axis`` (Rodrigues):
+    ``cos(t) v + sin(t) a x v + (1 - cos(t)) (a . v) a``. Exact at ``theta = 0``."""
+    if theta == 0:
+        return v
+    c, s = math.cos(theta), math.sin(theta)
+    return c * v + s * np.cross(axis, v) + (1 - c) * np.dot(axis, v) * axis
+
+
+class Orbit:
+    """Views circling ``lookat`` about the ``vup`` axis ``a``, from a scene camera's settings.
+
+    The offset ``lookfrom - lookat`` is split into a height along ``a`` and a radial part ``r``;
+    a view turns the offset by ``orbit`` degrees about ``a``, tilts it by ``elevation`` degrees
+    (from the scene's own) about the horizontal ``a x r``, and scales it to ``distance``. The
+    scene's own view (orbit 0, its elevation and distance) is its ``lookfrom`` bit for bit. A
+    camera looking straight along ``vup`` has no radial part: it is given the horizontal
+    direction ``a x x`` (or ``a x z``), so the sliders can still tilt it off the axis.
+    """
+
+    def __init__(self, settings: CameraSettings):
+        self.lookat = np.asarray(settings.lookat, np.float64)
+        self.vup = np.asarray(settings.vup, np.float64)
+        self.axis = self.vup / np.linalg.norm(self.vup)
+        self.start = np.asarray(settings.lookfrom, np.float64)
+        self.offset = self.start - self.lookat
+        self.distance = float(np.linalg.norm(self.offset))
+        height = float(self.offset @ self.axis)
+        radial = self.offset - height * self.axis
+        horizontal = float(np.linalg.norm(radial))
+        if horizontal < 1e-12 * self.distance:  # looking along vup: any horizontal will do
+            radial = np.cross(self.axis, [1.0, 0.0, 0.0])
+            if np.linalg.norm(radial) < 1e-6:
+                radial = np.cross(self.axis, [0.0, 0.0, 1.0])
+        self.radial = radial / np.linalg.norm(radial)
+        self.elevation = math.degrees(math.atan2(height, horizontal))
+
+    def lookfrom(self, orbit: float = 0.0, elevation: float | None = None,
+                 distance: float | None = None) -> np.ndarray:  # fmt: skip
+        """The camera position of a view (degrees; ``None``: the scene's own)."""
+        offset = _rotate(self.offset, self.axis, math.radians(orbit))
+        if elevation is not None and elevation != self.elevation:
+            tilt_axis = np.cross(self.axis, _rotate(self.radial, self.axis, math.radians(orbit)))
+            # Tilt up: about a x r, away from the plane; clamp short of the axis itself.
+            target = max(-89.999, min(89.999, elevation))
+            offset = _rotate(offset, -tilt_axis, math.radians(target - self.elevation))
+        if distance is not None and distance != self.distance:
+            offset = offset * (distance / self.distance)
+        return self.start + (offset - self.offset)  # the scene's own view: exactly its lookfrom
 
 
 def orbit_settings(settings: CameraSettings, n: int) -> list[CameraSettings]:
     """The settings of ``n`` views circling ``settings.lookat`` about the ``vup`` axis, each at
-    the scene camera's distance from ``lookat`` and height along ``vup``; view 0 is
-    ``settings`` itself."""
-    n = _count("n", n)
-    lookfrom, lookat, vup = (
-        np.asarray(x, np.float64) for x in (settings.lookfrom, settings.lookat, settings.vup)
-    )
-    axis = vup / np.linalg.norm(vup)
-    offset = lookfrom - lookat
-    radial = offset - np.dot(offset, axis) * axis
-    views = []
-    for k in range(n):
-        theta = 2 * math.pi * k / n
-        turned = math.cos(theta) * radial + math.sin(theta) * np.cross(axis, radial)
-        eye = lookfrom + (turned - radial)  # k = 0: turned == radial, so exactly lookfrom
-        views.append(dataclasses.replace(settings, lookfrom=tuple(float(x) for x in eye)))
-    return views
+    the scene camera's distance from ``lookat`` and height along ``vup`` (view ``k`` turned by
+    ``360 k / n`` degrees); view 0 is ``settings`` itself."""
+    n = whole_at_least("n", n)
+    orbit = Orbit(settings)
+    return [
+        dataclasses.replace(
+            settings, lookfrom=tuple(float(x) for x in orbit.lookfrom(360.0 * k / n))
+        )
+        for k in range(n)
+    ]
 
 
 def orbit_cameras(settings: CameraSettings, n: int) -> Camera:
@@ -158,7 +194,7 @@ def _entry_settings(entry: Any, name: str, base_doc: dict, base: CameraSettings)
         if key in ("samples_per_pixel", "max_depth"):
             raise SceneError(f"{name}.{key}: not a per-camera setting (one for the whole batch)")
         if key not in allowed:
-            raise SceneError(f"{name}.{key}: unknown key{_suggest(str(key), allowed)}")
+            raise SceneError(f"{name}.{key}: unknown key{suggest(str(key), allowed)}")
     # The image size, changed as Scene.with_camera changes it.
     doc = dict(base_doc)
     if "image_height" in entry and "aspect_ratio" not in entry:
@@ -171,7 +207,7 @@ def _entry_settings(entry: Any, name: str, base_doc: dict, base: CameraSettings)
         del doc["image_height"]
     doc.update(entry)
     try:  # the scene format's own checks of a camera section
-        return _camera_from_dict(doc)
+        return camera_from_dict(doc)
     except SceneError as err:
         raise SceneError(re.sub(r"^camera\b", name, str(err))) from None
 
@@ -216,36 +252,8 @@ def cameras_from_json(source: str | os.PathLike | Sequence[Any], base: CameraSet
 # --- rendering --------------------------------------------------------------------------------
 
 
-def render_batch_with_stats(
-    cameras: Camera,
-    scene: Scene,
-    key: jax.Array | None,
-    samples_per_pixel: int | None = None,
-    max_depth: int | None = None,
-    *,
-    keys: jax.Array | None = None,
-    lanes: int | None = None,
-    progress: Callable[[Progress], None] | None = None,
-) -> tuple[jax.Array, RenderStats]:
-    """``render.render_batch`` (``[B, H, W, 3]``), also returning its :class:`RenderStats`.
-    Camera ``b`` draws from ``fold_in(key, b)``, or from ``keys[b]`` when ``keys`` is given."""
-    spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
-    depth = scene.camera.max_depth if max_depth is None else max_depth
-    kernel_camera, world = prepare(scene, cameras)
-    return render_prepared(
-        kernel_camera,
-        world,
-        key,
-        spp,
-        depth,
-        lanes=lanes,
-        progress=progress,
-        batched=True,
-        keys=keys,
-    )
-
-
 def _keys(keys_or_seeds) -> jax.Array:
+    """A ``[B]`` key array from one, or from whole-number seeds in ``[0, 2^32)``."""
     if isinstance(keys_or_seeds, jax.Array) and jax.dtypes.issubdtype(
         keys_or_seeds.dtype, jax.dtypes.prng_key
     ):
@@ -253,69 +261,85 @@ def _keys(keys_or_seeds) -> jax.Array:
             raise ValueError(f"expected a [B] array of keys, got shape {keys_or_seeds.shape}")
         return keys_or_seeds
     seeds = list(np.asarray(keys_or_seeds).reshape(-1)) if np.ndim(keys_or_seeds) else None
-    if not seeds or any(
-        isinstance(s, (bool, np.bool_))
-        or not isinstance(s, (int, np.integer))
-        or not 0 <= s < 2**32
-        for s in seeds
-    ):
+    if not seeds or any(not is_whole(s) or not 0 <= s < 2**32 for s in seeds):
         raise ValueError(
             f"expected a [B] key array or whole-number seeds in [0, 2^32), got {keys_or_seeds!r}"
         )
     return jnp.stack([jax.random.key(int(s)) for s in seeds])
 
 
-def render_seeds(
+def _single(camera: Camera) -> bool:
+    return np.ndim(camera.center) == 1
+
+
+def render_batch(
+    cameras: Camera | None,
     scene: Scene,
-    keys_or_seeds: jax.Array | Sequence[int],
+    key: jax.Array | None = None,
     samples_per_pixel: int | None = None,
     max_depth: int | None = None,
     *,
-    camera: Camera | None = None,
+    keys=None,
     lanes: int | None = None,
-    progress: Callable[[Progress], None] | None = None,
-) -> jax.Array:
-    """One camera (default: the scene's) rendered under ``B`` keys in one jitted call:
-    ``[B, H, W, 3]``, image ``b`` equal to ``render(camera, scene, keys[b], ...)``.
+    progress: Callable[[Progress], None] | bool | None = None,
+    with_stats: bool = False,
+    max_samples: int = MAX_SAMPLES,
+):
+    """One scene through many cameras: the linear frames ``[B, H, W, 3]`` (and, with
+    ``with_stats``, the summed :class:`RenderStats`, whose ``frame_seconds`` give each frame's
+    share of the seconds).
 
-    Seeds ``s`` stand for ``jax.random.key(s)``. The images are independent, so their mean is a
-    render at ``B`` times the samples and their spread measures the noise.
+    ``cameras``: a stack (leading axis ``B``, one image size: ``orbit_cameras``,
+    ``cameras_from_json``, ``stack_cameras``), traced in one jitted call; or one camera (None:
+    the scene's) with ``keys``, one image per key (what ``render(camera, scene, keys[b])``
+    renders: spp sweeps, noise estimates). Camera ``b`` draws from ``fold_in(key, b)``, or from
+    ``keys[b]`` (a ``[B]`` key array, or whole-number seeds ``s`` for ``jax.random.key(s)``).
+
+    A call takes fewer than ``max_samples`` samples (``validate.MAX_SAMPLES``); more are split
+    into calls by themselves (``plan_chunks``). A group of cameras is traced in its first
+    camera's frame of reference (``world.prepare``), and the random bounce directions are
+    drawn in that frame, so a frame in a later group has other samples than in one unsplit
+    call: those of its group, equally valid. A frame too big for one call is the weighted mean
+    of parts, part ``k`` drawing from ``fold_in(key_b, k)``.
     """
-    keys = _keys(keys_or_seeds)
-    camera = camera_from_settings(scene.camera) if camera is None else camera
-    cameras = stack_cameras([camera] * keys.shape[0])
-    return render_batch_with_stats(
-        cameras,
-        scene,
-        None,
-        samples_per_pixel,
-        max_depth,
-        keys=keys,
-        lanes=lanes,
-        progress=progress,
-    )[0]
-
-
-def loop_render(
-    cameras: Camera,
-    scene: Scene,
-    key: jax.Array,
-    samples_per_pixel: int | None = None,
-    max_depth: int | None = None,
-    *,
-    lanes: int | None = None,
-) -> jax.Array:
-    """What ``render_batch(cameras, scene, key, ...)`` renders, one ``render`` call at a time in
-    a Python loop (camera ``b`` with ``fold_in(key, b)``): ``[B, H, W, 3]``, the baseline a
-    batch is timed against. Frame 0 is the batch's sample for sample; the others are the same
-    images up to noise (a batch traces every camera in the first one's frame). The image size is
-    the same for every camera, so only the first call compiles."""
-    images = []
-    for b in range(np.shape(cameras.center)[0]):
-        camera = jax.tree.map(lambda x, b=b: x[b], cameras)
-        k = jax.random.fold_in(key, b)
-        images.append(render(camera, scene, k, samples_per_pixel, max_depth, lanes=lanes))
-    return jnp.stack(images)
+    spp, depth = render_counts(scene, samples_per_pixel, max_depth)
+    if cameras is None:
+        cameras = camera_from_settings(scene.camera)
+    if keys is not None:
+        keys = _keys(keys)
+        if _single(cameras):
+            cameras = stack_cameras([cameras] * keys.shape[0])
+    elif key is None:
+        raise ValueError("render_batch needs a key, or keys (one per camera)")
+    elif _single(cameras):
+        raise ValueError("render_batch: one camera needs keys (one image per key)")
+    n = int(np.shape(cameras.center)[0])
+    if keys is None:
+        keys = jax.vmap(lambda b: jax.random.fold_in(key, b))(jnp.arange(n))
+    elif keys.shape[0] != n:
+        raise ValueError(f"expected one key per camera ({n}), got {keys.shape[0]} keys")
+    width, height = cameras.image_width, cameras.image_height
+    images = np.zeros((n, height, width, 3), np.float64)
+    seconds = [0.0] * n
+    totals = [0.0, 0, 0, 0.0]
+    for chunk in plan_chunks(n, width * height, spp, max_samples):
+        chunk_keys = keys[np.asarray(chunk.cameras)]
+        if chunk.spp != spp:  # a part of a frame split by samples
+            chunk_keys = jax.vmap(lambda k, p=chunk.part: jax.random.fold_in(k, p))(chunk_keys)
+        group = jax.tree.map(lambda x, c=chunk: np.asarray(x)[np.asarray(c.cameras)], cameras)
+        kernel_camera, world = prepare(scene, group)
+        out, stats = trace_prepared(
+            kernel_camera, world, chunk_keys, chunk.spp, depth, lanes=lanes, progress=progress
+        )
+        for i, b in enumerate(chunk.cameras):
+            images[b] += np.asarray(out[i], np.float64) * (chunk.spp / spp)
+            seconds[b] += stats.seconds / len(chunk.cameras)
+        totals = [totals[0] + stats.seconds, totals[1] + stats.segments,
+                  totals[2] + stats.samples, totals[3] + stats.compile_seconds]  # fmt: skip
+    frames = jnp.asarray(images, jnp.float32)
+    if not with_stats:
+        return frames
+    return frames, RenderStats(*totals, frame_seconds=tuple(seconds))
 
 
 # --- frames on disk ---------------------------------------------------------------------------
@@ -379,7 +403,7 @@ def linear_formats(text: str) -> tuple[str, ...]:
         raise ValueError(f"expected one or more of {', '.join(LINEAR_FORMATS)}, got {text!r}")
     for fmt in formats:
         if fmt not in LINEAR_FORMATS:
-            raise ValueError(f"unknown format {fmt!r}{_suggest(fmt, LINEAR_FORMATS)}")
+            raise ValueError(f"unknown format {fmt!r}{suggest(fmt, LINEAR_FORMATS)}")
     if "exr" in formats:
         try:
             import OpenEXR  # noqa: F401
@@ -442,11 +466,11 @@ def write_frames(
         raise ValueError(f"expected frames of shape (B, H, W, 3), got shape {x.shape}")
     if not np.all(np.isfinite(x)):
         raise ValueError(f"the frames hold {int(np.sum(~np.isfinite(x)))} non-finite values")
-    _count("duration_ms", duration_ms)
+    whole_at_least("duration_ms", duration_ms)
     linear = tuple(linear)
     for fmt in linear:
         if fmt not in LINEAR_FORMATS:
-            raise ValueError(f"linear: unknown format {fmt!r}{_suggest(str(fmt), LINEAR_FORMATS)}")
+            raise ValueError(f"linear: unknown format {fmt!r}{suggest(str(fmt), LINEAR_FORMATS)}")
     if manifest is not None and len(manifest.frames) != x.shape[0]:
         raise ValueError(f"the manifest lists {len(manifest.frames)} frames, not {x.shape[0]}")
     out_dir = Path(out_dir)
@@ -580,14 +604,11 @@ def read_manifest(path: str | os.PathLike) -> Manifest:
         raise SceneError(f"{path}: not a batch manifest ({err})") from None
 
 
-# --- rendering many views, in calls the kernel can count ------------------------------------
-
-MAX_SAMPLES = 2**31 - 2**24
-"""The most samples one kernel call takes (its sample numbers are int32, and lanes overrun)."""
+# --- splitting the work into calls the kernel can count --------------------------------------
 
 
 class Chunk(NamedTuple):
-    """One kernel call of ``render_views``: ``cameras`` (their indices), ``spp`` of the
+    """One kernel call of ``render_batch``: ``cameras`` (their indices), ``spp`` of the
     frame's samples, and which ``part`` of a frame split by samples it is (0 when not)."""
 
     cameras: tuple[int, ...]
@@ -613,54 +634,6 @@ def plan_chunks(n_cameras: int, pixels: int, spp: int, max_samples: int = MAX_SA
     return [Chunk((b,), size, part) for b in range(n_cameras) for part, size in enumerate(sizes)]
 
 
-def render_views(
-    settings: Sequence[CameraSettings],
-    scene: Scene,
-    seed: int,
-    samples_per_pixel: int | None = None,
-    max_depth: int | None = None,
-    *,
-    max_samples: int = MAX_SAMPLES,
-    progress=None,
-) -> tuple[np.ndarray, list[float], RenderStats]:
-    """The frames ``[B, H, W, 3]`` of every camera in ``settings`` (one image size), their
-    seconds each, and the summed stats, in as many kernel calls as ``plan_chunks`` needs.
-
-    Frame ``b`` draws from ``fold_in(key(seed), b)`` whatever the grouping. A group is traced in
-    its first camera's frame of reference (``world.prepare``), and the random bounce directions
-    are drawn in that frame, so a frame in a later group has other samples than in one unsplit
-    call: those of its group, equally valid. A frame too big for one call is the weighted mean of
-    parts, part ``k`` drawing from ``fold_in(fold_in(key(seed), b), k)``.
-    """
-    settings = list(settings)
-    if not settings:
-        raise ValueError("no cameras to render")
-    spp = _count("samples_per_pixel", scene.camera.samples_per_pixel if samples_per_pixel is None
-                 else samples_per_pixel)  # fmt: skip
-    depth = scene.camera.max_depth if max_depth is None else max_depth
-    cameras = [camera_from_settings(s) for s in settings]
-    stack_cameras(cameras)  # one image size, or a clear error
-    width, height = settings[0].image_width, settings[0].image_height
-    key = jax.random.key(seed)
-    images = np.zeros((len(settings), height, width, 3), np.float64)
-    seconds = [0.0] * len(settings)
-    totals = [0.0, 0, 0, 0.0]
-    for chunk in plan_chunks(len(settings), width * height, spp, max_samples):
-        keys = [jax.random.fold_in(key, b) for b in chunk.cameras]
-        if chunk.spp != spp:  # a part of a frame split by samples
-            keys = [jax.random.fold_in(k, chunk.part) for k in keys]
-        group = stack_cameras([cameras[b] for b in chunk.cameras])
-        out, stats = render_batch_with_stats(
-            group, scene, None, chunk.spp, depth, keys=jnp.stack(keys), progress=progress
-        )
-        for i, b in enumerate(chunk.cameras):
-            images[b] += np.asarray(out[i], np.float64) * (chunk.spp / spp)
-            seconds[b] += stats.seconds / len(chunk.cameras)
-        totals = [totals[0] + stats.seconds, totals[1] + stats.segments,
-                  totals[2] + stats.samples, totals[3] + stats.compile_seconds]  # fmt: skip
-    return images.astype(np.float32), seconds, RenderStats(*totals)
-
-
 def run_batch(
     scene: Scene,
     name: str,
@@ -676,13 +649,19 @@ def run_batch(
     progress=None,
     max_samples: int = MAX_SAMPLES,
 ) -> tuple[Frames, RenderStats]:
-    """``render_views`` then ``write_frames`` (with the manifest unless ``manifest=False``):
-    what ``raytrace batch`` does."""
+    """``render_batch`` of the cameras in ``settings`` (one image size), frame ``b`` drawing
+    from ``fold_in(key(seed), b)``, then ``write_frames`` (with the manifest unless
+    ``manifest=False``): what ``raytrace batch`` does."""
     c = scene.camera
-    images, seconds, stats = render_views(
-        settings, scene, seed, c.samples_per_pixel, c.max_depth, max_samples=max_samples,
-        progress=progress,
+    settings = list(settings)
+    if not settings:
+        raise ValueError("no cameras to render")
+    cameras = stack_cameras([camera_from_settings(s) for s in settings])
+    images, stats = render_batch(
+        cameras, scene, jax.random.key(seed), c.samples_per_pixel, c.max_depth,
+        max_samples=max_samples, progress=progress, with_stats=True,
     )  # fmt: skip
+    seconds = stats.frame_seconds
     record = (
         make_manifest(name, settings, seed, seconds, c.samples_per_pixel, c.max_depth)
         if manifest
@@ -703,19 +682,17 @@ __all__ = [
     "FrameRecord",
     "Frames",
     "Manifest",
+    "Orbit",
     "camera_settings_from_json",
     "cameras_from_json",
     "contact_sheet",
     "linear_formats",
-    "loop_render",
     "make_manifest",
     "orbit_cameras",
     "orbit_settings",
     "plan_chunks",
     "read_manifest",
-    "render_batch_with_stats",
-    "render_seeds",
-    "render_views",
+    "render_batch",
     "run_batch",
     "save_exr",
     "sheet_grid",

@@ -36,10 +36,11 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from .batch import loop_render, orbit_cameras, render_batch_with_stats
+from .batch import orbit_cameras, render_batch
 from .cache import default_cache_dir
+from .camera import Camera
 from .files import save_figure, write_atomic
-from .render import render_per_ray_compiled, render_with_stats
+from .rendering import render, render_with_stats
 from .scene import Lambertian, Scene, builtin_scene, scene_to_dict
 
 
@@ -195,24 +196,11 @@ def _paired_rows(name, scene, config, ref, ref_mse, variants: dict[str, dict], r
 def _per_ray_rows(name, scene, config, ref, ref_mse):
     rows = []
     for spp in config.per_ray_spp:
-        run, compile_seconds = render_per_ray_compiled(scene, spp, config.max_depth)
-        t0 = time.perf_counter()
-        image = np.asarray(run(jax.random.key(spp)))
-        seconds = time.perf_counter() - t0
-        # The per-ray renderer traces exactly the wavefront's samples: count its segments there.
-        _, stats = render_with_stats(None, scene, jax.random.key(spp), spp, config.max_depth)
-        rows.append(
-            _row(
-                name,
-                "per-ray",
-                spp,
-                seconds,
-                compile_seconds,
-                stats.segments,
-                _rmse(image, ref, ref_mse),
-            )
+        image, stats = render_with_stats(
+            None, scene, jax.random.key(spp), spp, config.max_depth, renderer="per_ray"
         )
-        _log(f"bench: {name} per-ray {spp} spp: {seconds:.2f} s")
+        rows.append(_stats_row(name, "per-ray", spp, stats, image, ref, ref_mse))
+        _log(f"bench: {name} per-ray {spp} spp: {stats.seconds:.2f} s")
     return rows
 
 
@@ -226,16 +214,38 @@ def diffuse_pinhole(scene: Scene) -> Scene:
     return scene.with_objects(objects).with_camera(defocus_angle=0.0)
 
 
+def loop_render(
+    cameras: Camera,
+    scene: Scene,
+    key: jax.Array,
+    samples_per_pixel: int | None = None,
+    max_depth: int | None = None,
+    *,
+    lanes: int | None = None,
+) -> jax.Array:
+    """What ``render_batch(cameras, scene, key, ...)`` renders, one ``render`` call at a time in
+    a Python loop (camera ``b`` with ``fold_in(key, b)``): ``[B, H, W, 3]``, the baseline a
+    batch is timed against. Frame 0 is the batch's sample for sample; the others are the same
+    images up to noise (a batch traces every camera in the first one's frame). The image size is
+    the same for every camera, so only the first call compiles."""
+    images = []
+    for b in range(np.shape(cameras.center)[0]):
+        camera = jax.tree.map(lambda x, b=b: x[b], cameras)
+        k = jax.random.fold_in(key, b)
+        images.append(render(camera, scene, k, samples_per_pixel, max_depth, lanes=lanes))
+    return jax.numpy.stack(images)
+
+
 def _batch_rows(config, repeats=3):
     scene = builtin_scene("lesson_camera").with_camera(image_width=config.batch_width)
     cams = orbit_cameras(scene.camera, config.batch_views)
     key, spp, depth = jax.random.key(7), config.batch_spp, config.max_depth
-    _, first = render_batch_with_stats(cams, scene, key, 1, depth)  # compile both kernels
+    _, first = render_batch(cams, scene, key, 1, depth, with_stats=True)  # compile both kernels
     loop_render(jax.tree.map(lambda x: x[:1], cams), scene, key, 1, depth)
     batch_seconds = loop_seconds = math.inf
     for _ in range(repeats):  # alternately, keeping each one's fastest
         t0 = time.perf_counter()
-        _, stats = render_batch_with_stats(cams, scene, key, spp, depth)
+        _, stats = render_batch(cams, scene, key, spp, depth, with_stats=True)
         batch_seconds = min(batch_seconds, time.perf_counter() - t0)
         rays = stats.segments
         t0 = time.perf_counter()
@@ -437,6 +447,7 @@ __all__ = [
     "Config",
     "compile_times",
     "diffuse_pinhole",
+    "loop_render",
     "markdown",
     "plot",
     "ratios",

@@ -1,7 +1,7 @@
 """The command line: ``raytrace render [SCENE] [flags]``, ``raytrace batch [SCENE] [flags]``.
 
 Argument parsing, validation and exit codes only; the work is done by library functions
-(``scene.builtin_scene``/``load_scene``, ``Scene.with_camera``, ``render.render_with_stats``,
+(``scene.builtin_scene``/``load_scene``, ``Scene.with_camera``, ``rendering.render_with_stats``,
 ``image.save_png``/``save_linear``). Exit status: 0 done, 2 bad input (one line on stderr, nothing
 written), 1 an output could not be written, 130 interrupted.
 """
@@ -25,14 +25,15 @@ from .batch import (
     linear_formats,
     make_manifest,
     orbit_settings,
-    render_views,
+    render_batch,
+    stack_cameras,
     write_frames,
 )
 from .cache import enable_compilation_cache
 from .files import write_atomic
 from .image import save_linear, save_png
 from .progress import TerminalLine, per_second
-from .render import render_with_stats
+from .rendering import render_with_stats
 from .scene import (
     BUILTIN_SCENES,
     DEFAULT_SCENE,
@@ -41,6 +42,8 @@ from .scene import (
     builtin_scene,
     load_scene,
 )
+from .validate import whole_at_least
+from .world import camera_from_settings
 
 PRECISIONS = ("float32", "float64")
 
@@ -402,9 +405,10 @@ def _flag_count(flag: str, text: str, minimum: int = 1) -> int:
     n = _flag_whole(flag, text)
     if isinstance(n, float) and n.is_integer():
         n = int(n)
-    if isinstance(n, float) or n < minimum:
-        raise UsageError(f"{flag}: expected a whole number >= {minimum}, got {text!r}")
-    return n
+    try:
+        return whole_at_least(flag, n, minimum)  # the library's one rule
+    except ValueError:
+        raise UsageError(f"{flag}: expected a whole number >= {minimum}, got {text!r}") from None
 
 
 def _flag_whole(flag: str, text: str) -> int | float:
@@ -613,10 +617,13 @@ def _batch(args: argparse.Namespace) -> int:
 
     camera = scene.camera
     progress = TerminalLine(sys.stderr) if args.progress or sys.stderr.isatty() else None
-    try:  # more than 2^31 samples: render_views splits the work into calls by itself
-        images, seconds, stats = render_views(
-            settings, scene, seed, camera.samples_per_pixel, camera.max_depth, progress=progress
-        )
+    try:  # more than 2^31 samples: render_batch splits the work into calls by itself
+        cameras = stack_cameras([camera_from_settings(s) for s in settings])
+        images, stats = render_batch(
+            cameras, scene, jax.random.key(seed), camera.samples_per_pixel, camera.max_depth,
+            progress=progress, with_stats=True,
+        )  # fmt: skip
+        seconds = stats.frame_seconds
     except ValueError as err:  # a render the library refuses
         raise UsageError(str(err)) from None
     except KeyboardInterrupt:

@@ -8,7 +8,7 @@ calls. ``resolve`` turns the ``progress`` argument into the callback the rendere
 * ``True`` elsewhere (or without tqdm): the terminal line, rewritten in place with ``\\r`` on a
   terminal and one line per report otherwise:
   ``render: 4096/16384 samples (25%), 1.23 M rays/s, 3.1 s left``;
-* ``False`` or ``None``: no reports; a callable: called with each :class:`~raytrace.render.Progress`.
+* ``False`` or ``None``: no reports; a callable: called with each :class:`~raytrace.wavefront.Progress`.
 
 The rates leave out the first report's work: compiling is over by then.
 """

@@ -346,12 +346,14 @@ def default_shards() -> int:
 
 class RenderStats(NamedTuple):
     """``seconds``: tracing time, compilation excluded; ``compile_seconds``: compiling (or
-    fetching from a cache) the kernels; ``segments``: ray segments traced; ``samples``."""
+    fetching from a cache) the kernels; ``segments``: ray segments traced; ``samples``;
+    ``frame_seconds``: a batch's seconds, frame by frame (``batch.render_batch``)."""
 
     seconds: float
     segments: int
     samples: int
     compile_seconds: float = 0.0
+    frame_seconds: tuple[float, ...] = ()
 
     @property
     def rays_per_second(self) -> float:

@@ -12,10 +12,8 @@ from cli_checks import assert_usage_error
 from PIL import Image
 
 import raytrace as rt
-from raytrace import batch, cli
+from raytrace import batch, bench, cli
 from raytrace.image import to_uint8
-from raytrace.render import render_prepared
-from raytrace.world import prepare
 
 TINY = ["--width", "16", "--spp", "2", "--max-depth", "3"]  # lesson_camera: 16x9
 
@@ -149,7 +147,7 @@ def test_batch_of_an_orbit_equals_single_renders_and_the_loop(key):
     images = np.asarray(rt.render_batch(cams, scene, key, 8, 10))
     again = np.asarray(rt.render_batch(cams, scene, jax.random.fold_in(key, 99), 8, 10))
     assert images.shape == (3, 9, 16, 3)
-    loop = np.asarray(batch.loop_render(cams, scene, key, 8, 10))
+    loop = np.asarray(bench.loop_render(cams, scene, key, 8, 10))
     for b in range(3):
         camera = jax.tree.map(lambda x, b=b: x[b], cams)
         single = np.asarray(rt.render(camera, scene, jax.random.fold_in(key, b), 8, 10))
@@ -165,16 +163,17 @@ def test_batch_of_an_orbit_equals_single_renders_and_the_loop(key):
         assert np.mean(np.abs(images[b] - images[0])) > 1.4 * noise
 
 
-def test_render_seeds_are_single_renders_and_their_mean_converges():
+def test_one_camera_under_many_seeds_gives_single_renders_whose_mean_converges():
     scene = tiny_scene()
     seeds = list(range(16))
-    images = np.asarray(batch.render_seeds(scene, seeds, 2, 10), np.float64)
+    images = np.asarray(rt.render_batch(None, scene, None, 2, 10, keys=seeds), np.float64)
     assert images.shape == (16, 9, 16, 3)
     for s in (0, 7, 15):
         single = np.asarray(rt.render(None, scene, jax.random.key(s), 2, 10))
         np.testing.assert_allclose(images[s], single, atol=1e-5)
     keys = jnp.stack([jax.random.key(s) for s in seeds])
-    np.testing.assert_allclose(batch.render_seeds(scene, keys, 2, 10), images, atol=1e-6)
+    np.testing.assert_allclose(rt.render_batch(None, scene, None, 2, 10, keys=keys), images,
+                               atol=1e-6)  # fmt: skip
     # Independent images: the variance of a mean of n of them falls as 1 / n.
     per_image = images.var(axis=0, ddof=1).mean()
     for n in (2, 4, 8):
@@ -192,10 +191,12 @@ def test_bad_seeds_and_keys_are_rejected(key):
     scene = tiny_scene()
     for bad in ([], [1.5], [-1], [2**32], 3):
         with pytest.raises(ValueError, match="seeds"):
-            batch.render_seeds(scene, bad, 1, 1)
-    camera, world = prepare(scene)
-    with pytest.raises(ValueError, match="keys needs batched=True"):
-        render_prepared(camera, world, None, 1, 1, keys=jnp.stack([key, key]))
+            rt.render_batch(None, scene, None, 1, 1, keys=bad)
+    cams = batch.orbit_cameras(scene.camera, 3)
+    with pytest.raises(ValueError, match=r"one key per camera \(3\), got 2"):
+        rt.render_batch(cams, scene, None, 1, 1, keys=jnp.stack([key, key]))
+    with pytest.raises(ValueError, match="one camera needs keys"):
+        rt.render_batch(None, scene, key, 1, 1)
 
 
 # --- frames on disk -------------------------------------------------------------------------
@@ -283,13 +284,17 @@ def test_manifest_round_trips_and_names_every_file(tmp_path):
 def test_work_past_the_sample_limit_is_split_by_itself():
     scene = tiny_scene(samples_per_pixel=4, max_depth=3)  # 144 pixels, 576 samples a camera
     settings = batch.orbit_settings(scene.camera, 3)
-    whole, _, _ = batch.render_views(settings, scene, 5)
+    cameras = batch.orbit_cameras(scene.camera, 3)
+    whole = rt.render_batch(cameras, scene, jax.random.key(5))
     # Groups of whole cameras: frame b still draws from fold_in(key, b).
     assert batch.plan_chunks(3, 144, 4, max_samples=1200) == [
         batch.Chunk((0, 1), 4),
         batch.Chunk((2,), 4),
     ]
-    grouped, seconds, stats = batch.render_views(settings, scene, 5, max_samples=1200)
+    grouped, stats = rt.render_batch(
+        cameras, scene, jax.random.key(5), max_samples=1200, with_stats=True
+    )
+    seconds = stats.frame_seconds
     np.testing.assert_allclose(grouped[:2], whole[:2], atol=1e-5)
     # A group is traced in its first camera's frame: frame 2 is camera 2 rendered alone.
     alone = rt.render(rt.camera_from_settings(settings[2]), scene,
@@ -301,13 +306,13 @@ def test_work_past_the_sample_limit_is_split_by_itself():
         batch.Chunk((0,), 2, 0),
         batch.Chunk((0,), 2, 1),
     ]
-    split, _, stats = batch.render_views(settings[:1], scene, 5, max_samples=300)
-    key = jax.random.fold_in(jax.random.key(5), 0)
     cams = batch.stack_cameras([rt.camera_from_settings(settings[0])])
+    split, stats = rt.render_batch(
+        cams, scene, jax.random.key(5), max_samples=300, with_stats=True
+    )
+    key = jax.random.fold_in(jax.random.key(5), 0)
     parts = [
-        batch.render_batch_with_stats(
-            cams, scene, None, 2, 3, keys=jax.random.fold_in(key, k)[None]
-        )[0][0]
+        rt.render_batch(cams, scene, None, 2, 3, keys=jax.random.fold_in(key, k)[None])[0]
         for k in range(2)
     ]
     np.testing.assert_allclose(split[0], (parts[0] + parts[1]) / 2, atol=1e-6)
@@ -498,7 +503,7 @@ def test_batch_interrupted_or_failing_write_leaves_nothing(run_dir, capsys, monk
         raise KeyboardInterrupt
 
     with monkeypatch.context() as patch:
-        patch.setattr(batch, "render_batch_with_stats", interrupted)
+        patch.setattr(batch, "trace_prepared", interrupted)
         status, out, err = _run(capsys, ["batch", "--orbit", "3", *TINY])
     assert status == 130 and out == "" and len(err.splitlines()) == 1
     assert list(run_dir.iterdir()) == []

@@ -1,6 +1,5 @@
 """The renderer against analytic answers, the book's model, and its own promises."""
 
-import importlib
 import json
 import math
 
@@ -8,13 +7,12 @@ import chex
 import jax
 import numpy as np
 import pytest
+from helpers import render_prepared
 from rtiow_reference import render_reference
 
 import raytrace as rt
 from raytrace import wavefront
 from raytrace.scene import Lambertian, Scene, Sphere, scene_to_dict
-
-render_module = importlib.import_module("raytrace.render")
 
 
 def furnace(width=48, albedo=0.5, distance=4.0, vfov=40.0):
@@ -88,8 +86,10 @@ def test_same_key_same_image_bit_for_bit_and_seeds_independent():
 def test_wavefront_equals_readable_per_ray_renderer(key):
     scene = rt.builtin_scene("lesson_wide").with_camera(image_width=24)
     fast = np.asarray(rt.render(None, scene, key, 3, 30))
-    readable = np.asarray(rt.render_per_ray(None, scene, key, 3, 30))
-    np.testing.assert_allclose(fast, readable, atol=1e-5)
+    readable, stats = rt.render_with_stats(None, scene, key, 3, 30, renderer="per_ray")
+    np.testing.assert_allclose(fast, np.asarray(readable), atol=1e-5)
+    # The same samples, traced the same way: the same count of segments.
+    assert stats.segments == rt.render_with_stats(None, scene, key, 3, 30)[1].segments
 
 
 def test_lane_count_does_not_change_the_samples(key):
@@ -325,16 +325,16 @@ def test_bounded_refill_gives_the_per_ray_image(key, lanes, slots, depth):
     # never refills more lanes than there are): the same numbers either way.
     scene = rt.builtin_scene("lesson_wide").with_camera(image_width=12)
     camera, world = rt.prepare(scene)
-    bounded, stats = render_module.render_prepared(
+    bounded, stats = render_prepared(
         camera, world, key, 3, depth, lanes=lanes, slots=slots
     )
-    every_lane, every_stats = render_module.render_prepared(
+    every_lane, every_stats = render_prepared(
         camera, world, key, 3, depth, lanes=lanes, slots=lanes
     )
     # The same samples on the same lanes in the same order: the same image, bit for bit.
     assert np.array_equal(np.asarray(bounded), np.asarray(every_lane))
     assert stats.segments == every_stats.segments
-    readable = np.asarray(rt.render_per_ray(None, scene, key, 3, depth))
+    readable = np.asarray(rt.render(None, scene, key, 3, depth, renderer="per_ray"))
     np.testing.assert_allclose(np.asarray(bounded), readable, atol=1e-5)
 
 
@@ -345,12 +345,9 @@ def test_bounded_refill_keeps_each_camera_of_a_batch(key):
         for p in [(3.0, 3.0, 2.0), (-2.0, 2.0, 1.0)]
     ]
     camera, world = rt.prepare(scene, jax.tree.map(lambda *x: np.stack(x), *cams))
+    keys = jax.vmap(lambda b: jax.random.fold_in(key, b))(jax.numpy.arange(2))
     images = [
-        np.asarray(
-            render_module.render_prepared(
-                camera, world, key, 2, 8, lanes=48, slots=slots, batched=True
-            )[0]
-        )
+        np.asarray(wavefront.trace_prepared(camera, world, keys, 2, 8, lanes=48, slots=slots)[0])
         for slots in (6, 48)
     ]
     assert images[0].shape == (2, 5, 10, 3)

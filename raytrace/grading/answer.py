@@ -34,12 +34,13 @@ from . import plain
 # The library's answers to the exercises: every function defined in these modules...
 FORBIDDEN_MODULES = (
     "raytrace.camera",
-    "raytrace.render",
+    "raytrace.rendering",
+    "raytrace.wavefront",
     "raytrace.trace",
     "raytrace.world",
     "raytrace.batch",
     "raytrace.differentiable",
-    "raytrace.interactive",
+    "raytrace.live",
     "raytrace.grading.ex01_camera_basis",
     "raytrace.grading.ex02_field_of_view",
     "raytrace.grading.ex03_viewport_and_pixels",

@@ -25,7 +25,7 @@ from .. import camera as rtcamera
 from ..cache import enable_compilation_cache
 from ..ray import Ray
 from ..scene import lesson_camera_scene
-from ..trace import ray_color, sample_keys
+from ..trace import ray_color, sample_image, sample_keys
 from ..world import prepare
 from . import grading
 from .core import short
@@ -102,15 +102,13 @@ def render_camera(camera, seed: int = 0) -> np.ndarray:
 @functools.partial(jax.jit, static_argnames=("depth",))
 def _trace(world, origin, direction, key, depth):
     height, width, spp = direction.shape[:3]
-    flat = Ray(origin.reshape(-1, 3), direction.reshape(-1, 3))
-    index = jnp.arange(flat.origin.shape[0])
+    origin, direction = origin.reshape(-1, spp, 3), direction.reshape(-1, spp, 3)
 
-    def one(ray_origin, ray_direction, n):
-        _, k_path = sample_keys(key, n // spp, n % spp)
-        return ray_color(world, k_path, Ray(ray_origin, ray_direction), depth)
+    def one(pixel, s):  # the library's one per-pixel loop, on the given rays
+        _, k_path = sample_keys(key, pixel, s)
+        return ray_color(world, k_path, Ray(origin[pixel, s], direction[pixel, s]), depth)
 
-    colour = jax.vmap(one)(flat.origin, flat.direction, index)
-    return colour.reshape(height, width, spp, 3).mean(axis=2)
+    return (sample_image(one, height * width, spp) / spp).reshape(height, width, 3)
 
 
 def render_rays(rays, seed: int = 0) -> np.ndarray:

@@ -9,7 +9,7 @@ from collections.abc import Callable
 import jax
 import numpy as np
 
-from ..render import render
+from ..rendering import render
 from ..scene import (
     Scene,
 )
@@ -55,17 +55,19 @@ class Size:
         return cls(64, 64, 1 << 22, 8, 60, naive)
 
 
-def _render(scene: Scene, seed: int, spp: int, depth: int, naive=False, precision="float32"):
+def render_image(scene: Scene, seed: int, spp: int, depth: int, naive=False, precision="float32"):
+    """``rt.render`` of ``scene`` with ``key(seed)``, as a float64 NumPy image ``[H, W, 3]``."""
     image = render(None, scene, jax.random.key(seed), spp, depth, naive=naive, precision=precision)
     return np.asarray(image, np.float64)
 
 
-def _also_naive(size: Size, measure: Callable[[bool], object]):
+def also_naive(size: Size, measure: Callable[[bool], object]):
     """``(measure(False), measure(True))``, the second None unless ``size.naive``."""
     return measure(False), (measure(True) if size.naive else None)
 
 
-def _unit(v) -> np.ndarray:
+def unit64(v) -> np.ndarray:
+    """``v / |v|`` over the last axis, in float64 NumPy (the oracles' side of a comparison)."""
     v = np.asarray(v, np.float64)
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
@@ -84,8 +86,8 @@ def f32_f64_agreement(scene: Scene, size: Size, spp: int, depth: int, block: int
     against as many float64 ones (other seeds): near 1 and a few when they agree within noise.
     A block without any noise must agree exactly (else ``mean z²`` is huge)."""
     runs = size.runs
-    a = np.stack([_render(scene, 100 + s, spp, depth) for s in range(runs)])
-    b = np.stack([_render(scene, 200 + s, spp, depth, precision="float64") for s in range(runs)])
+    a = np.stack([render_image(scene, 100 + s, spp, depth) for s in range(runs)])
+    b = np.stack([render_image(scene, 200 + s, spp, depth, precision="float64") for s in range(runs)])
     ba, bb = _block_means(a, block), _block_means(b, block)
     var = ba.var(axis=0, ddof=1) / runs + bb.var(axis=0, ddof=1) / runs
     noisy = var > 1e-12

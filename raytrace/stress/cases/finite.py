@@ -10,7 +10,7 @@ import numpy as np
 
 from ...camera import get_ray
 from ...ray import Ray
-from ...render import render
+from ...rendering import render
 from ...scene import (
     Scene,
     builtin_scene,
@@ -18,7 +18,7 @@ from ...scene import (
 from ...sphere import Spheres, hit_spheres
 from ...trace import bounce, camera_path, ray_color
 from ...world import prepare
-from ..measure import Result, Size, _also_naive
+from ..measure import Result, Size, also_naive
 from ..scenes import (
     FUZZ_NUMBERS,
     fuzzed_scene,
@@ -36,7 +36,7 @@ def fuzzed_scenes(size: Size, seed: int = 0) -> list[Result]:
     raises on a NaN in any kernel's output, the wavefront's whole state included)."""
     rng = np.random.default_rng(seed)
     scenes = [fuzzed_scene(rng.random(FUZZ_NUMBERS)) for _ in range(size.fuzz)]
-    fixed, naive = _also_naive(
+    fixed, naive = also_naive(
         size, lambda naive: sum(non_finite_values(s, k, naive) for k, s in enumerate(scenes))
     )
     raised = 0

@@ -1,11 +1,12 @@
-"""rt.interactive: sliders move the camera, a slider never recompiles, the picture refines."""
+"""rt.interactive (``live``): sliders move the camera, a slider never recompiles, the picture refines."""
 
 import jax
 import numpy as np
 import pytest
 
 import raytrace as rt
-from raytrace.interactive import SLIDERS, Orbit, Viewer, interactive
+from raytrace.batch import Orbit
+from raytrace.live import SLIDERS, Viewer, interactive
 
 
 class CompileCounter:
@@ -80,7 +81,7 @@ def test_refining_waits_while_a_cell_runs_and_starts_again_after_a_move(monkeypa
     import sys
     import time
 
-    module = sys.modules["raytrace.interactive"]  # (rt.interactive is the function)
+    module = sys.modules["raytrace.live"]
     shell = FakeShell()
     monkeypatch.setattr(module, "_shell", lambda: shell)
     ui = interactive(SCENE, width=16, max_depth=2, max_spp=3)
@@ -95,14 +96,17 @@ def test_refining_waits_while_a_cell_runs_and_starts_again_after_a_move(monkeypa
     assert "3 spp" in ui.label.value
 
 
+def _lookfrom(orbit, view):
+    return orbit.lookfrom(view.orbit, view.elevation, view.distance)
+
+
 def test_the_start_view_is_the_scene_camera():
     viewer = Viewer(SCENE, width=16)
-    np.testing.assert_allclose(
-        viewer.orbit.lookfrom(viewer.view), SCENE.camera.lookfrom, atol=1e-12
-    )
+    # Bit for bit: the slider's orbit is batch.Orbit, whose own view is the scene's lookfrom.
+    np.testing.assert_array_equal(_lookfrom(viewer.orbit, viewer.view), SCENE.camera.lookfrom)
     view = viewer.view
     # A half turn puts the camera opposite, at the same height and distance.
-    turned = Orbit(SCENE).lookfrom(type(view)(180.0, *list(vars(view).values())[1:]))
+    turned = _lookfrom(Orbit(SCENE.camera), type(view)(180.0, *list(vars(view).values())[1:]))
     lookat, axis = np.asarray(SCENE.camera.lookat), np.array([0.0, 1.0, 0.0])
     before, after = np.asarray(SCENE.camera.lookfrom) - lookat, turned - lookat
     np.testing.assert_allclose(after @ axis, before @ axis, atol=1e-12)
@@ -149,7 +153,7 @@ def test_in_a_notebook_progress_is_a_tqdm_bar(monkeypatch):
     import types
 
     from raytrace import progress
-    from raytrace.render import Progress
+    from raytrace.wavefront import Progress
 
     class ZMQInteractiveShell:  # what a Jupyter kernel's get_ipython() returns
         pass

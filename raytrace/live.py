@@ -10,17 +10,14 @@ It never recompiles when a slider moves: every slider is a traced float (the cam
 ``Camera`` of arrays, the scene moved into its frame by ``world.prepare`` on the host), and the
 camera is always built with its lens disk on (a pinhole's disk is just zero), so even moving
 ``defocus_angle`` off 0 changes no static structure. One pass is the readable per-ray renderer
-at 1 sample per pixel, jitted once per image size.
-
-The orbit: with ``a = unit(vup)`` and the scene's offset ``lookfrom - lookat`` split into a
-height ``h`` along ``a`` and a radial part ``r``, the camera sits at
-``lookat + D (cos(elev) (cos(orbit) e1 + sin(orbit) e2) + sin(elev) a)``, ``e1 = unit(r)``,
-``e2 = a x e1``; orbit 0, the scene's elevation and distance give the scene's own camera.
+(``rendering.per_ray_image``, the one per-pixel loop) at 1 sample per pixel, jitted once per
+image size. The orbit is ``batch.Orbit``'s, the one ``raytrace batch --orbit`` turns: orbit 0,
+the scene's elevation and distance give the scene's own camera.
 
 Needs the ``notebook`` extra (``pip install 'raytrace[notebook]'``: ipywidgets). In Colab, run
 ``from google.colab import output; output.enable_custom_widget_manager()`` first.
 
-``python -m raytrace.interactive --bench`` prints the preview's frames per second at 200 and 400
+``python -m raytrace.live --bench`` prints the preview's frames per second at 200 and 400
 pixels wide, without widgets.
 """
 
@@ -38,9 +35,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .camera import Camera, get_ray, initialize
+from .batch import Orbit
+from .camera import Camera, initialize
+from .rendering import per_ray_image
 from .scene import Scene
-from .trace import ray_color, sample_keys
+from .validate import whole_at_least
 from .world import prepare
 
 SLIDERS = ("orbit", "elevation", "distance", "vfov", "defocus_angle", "focus_dist")
@@ -59,59 +58,7 @@ class View:
     focus_dist: float
 
 
-class Orbit:
-    """The frame the orbit turns in, from a scene's camera settings."""
-
-    def __init__(self, scene: Scene):
-        c = scene.camera
-        self.lookat = np.asarray(c.lookat, np.float64)
-        self.vup = np.asarray(c.vup, np.float64)
-        self.axis = self.vup / np.linalg.norm(self.vup)
-        offset = np.asarray(c.lookfrom, np.float64) - self.lookat
-        height = float(offset @ self.axis)
-        radial = offset - height * self.axis
-        if np.linalg.norm(radial) < 1e-12 * np.linalg.norm(offset):  # looking along vup
-            radial = np.cross(self.axis, [1.0, 0.0, 0.0])
-            if np.linalg.norm(radial) < 1e-6:
-                radial = np.cross(self.axis, [0.0, 0.0, 1.0])
-            radial *= 1e-9
-        self.e1 = radial / np.linalg.norm(radial)
-        self.e2 = np.cross(self.axis, self.e1)
-        distance = float(np.linalg.norm(offset))
-        self.start = View(
-            orbit=0.0,
-            elevation=math.degrees(math.atan2(height, float(np.linalg.norm(radial)))),
-            distance=distance,
-            vfov=float(c.vfov),
-            defocus_angle=float(c.defocus_angle),
-            focus_dist=float(c.focus_dist),
-        )
-
-    def lookfrom(self, view: View) -> np.ndarray:
-        theta, elev = math.radians(view.orbit), math.radians(view.elevation)
-        around = math.cos(theta) * self.e1 + math.sin(theta) * self.e2
-        return self.lookat + view.distance * (math.cos(elev) * around + math.sin(elev) * self.axis)
-
-
 _initialize = jax.jit(initialize, static_argnames=("image_width", "image_height", "defocus"))
-
-
-@functools.cache
-def _one_pass(max_depth: int):
-    @jax.jit
-    def run(camera: Camera, world, key, sample):
-        width = camera.image_width
-        pixel = jnp.arange(width * camera.image_height, dtype=jnp.int32)
-
-        def one(p):
-            k_camera, k_path = sample_keys(key, p, sample)
-            ray = get_ray(camera, k_camera, p % width, p // width)
-            return ray_color(world, k_path, ray, max_depth)
-
-        image = jax.vmap(one)(pixel)
-        return image.reshape(camera.image_height, width, 3)
-
-    return run
 
 
 class Viewer:
@@ -121,12 +68,16 @@ class Viewer:
     preview's frames per second."""
 
     def __init__(self, scene: Scene, *, width: int = 200, max_depth: int = 8, seed: int = 0):
-        if isinstance(width, bool) or not isinstance(width, int) or width < 1:
-            raise ValueError(f"width must be a whole number >= 1, got {width!r}")
-        self.scene = scene.with_camera(image_width=width)
-        self.orbit = Orbit(self.scene)
-        self.view = self.orbit.start
-        self.max_depth = int(max_depth)
+        self.scene = scene.with_camera(image_width=whole_at_least("width", width))
+        c = self.scene.camera
+        self.orbit = Orbit(c)
+        self.start = View(
+            orbit=0.0, elevation=self.orbit.elevation, distance=self.orbit.distance,
+            vfov=float(c.vfov), defocus_angle=float(c.defocus_angle),
+            focus_dist=float(c.focus_dist),
+        )  # fmt: skip
+        self.view = self.start
+        self.max_depth = whole_at_least("max_depth", max_depth)
         self.key = jax.random.key(seed)
         self.lock = threading.Lock()
         self.spp, self.total, self.fps = 0, None, float("nan")
@@ -148,7 +99,8 @@ class Viewer:
         with jax.enable_x64(True):  # jitted: op by op, initialize costs more than a frame
             camera = _initialize(
                 image_width=c.image_width, image_height=c.image_height, vfov=np.float64(v.vfov),
-                lookfrom=self.orbit.lookfrom(v), lookat=self.orbit.lookat, vup=self.orbit.vup,
+                lookfrom=self.orbit.lookfrom(v.orbit, v.elevation, v.distance),
+                lookat=self.orbit.lookat, vup=self.orbit.vup,
                 defocus_angle=np.float64(v.defocus_angle), focus_dist=np.float64(v.focus_dist),
                 defocus=True,
             )  # fmt: skip
@@ -158,7 +110,11 @@ class Viewer:
         if self._prepared is None:
             self._prepared = prepare(self.scene, self.camera())
         camera, world = self._prepared
-        return _one_pass(self.max_depth)(camera, world, self.key, jnp.int32(self.spp))
+        image, _ = per_ray_image(
+            camera, world, self.key, jnp.int32(self.spp), jnp.int32(self.max_depth),
+            samples_per_pixel=1,
+        )
+        return image
 
     def preview(self) -> np.ndarray:
         """Render one sample per pixel of the current view, restarting the accumulation."""
@@ -215,7 +171,7 @@ class Interactive:
         import ipywidgets as widgets
 
         self.viewer, self.max_spp = viewer, int(max_spp)
-        v, start = viewer.view, viewer.orbit.start
+        v, start = viewer.view, viewer.start
         self.sliders = {
             "orbit": widgets.FloatSlider(value=0.0, min=-180.0, max=180.0, step=1.0,
                                          description="orbit"),
@@ -336,7 +292,7 @@ def bench(widths=(200, 400), frames: int = 10, scene: Scene | None = None) -> di
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m raytrace.interactive")
+    parser = argparse.ArgumentParser(prog="python -m raytrace.live")
     parser.add_argument("--bench", action="store_true", help="print preview frames per second")
     parser.add_argument("--frames", type=int, default=10)
     args = parser.parse_args(argv)
@@ -352,4 +308,4 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["SLIDERS", "Interactive", "Orbit", "View", "Viewer", "bench", "interactive"]
+__all__ = ["SLIDERS", "Interactive", "View", "Viewer", "bench", "interactive"]
