@@ -24,6 +24,7 @@ import raytrace as rt
 from raytrace import stress
 from raytrace.scene import GradientSky, Lambertian, Sphere
 from raytrace.sphere import T_MIN
+from raytrace.stress.measure import unit64
 
 FIGURES = Path(__file__).resolve().parent / "figures"
 WIDTH, HEIGHT = 200, 112
@@ -131,9 +132,9 @@ def camera_extremes():
         image_width=WIDTH, lookfrom=(2.7, 3.1, 1.3)
     )
     c = lesson.camera
-    view = stress._unit(np.subtract(c.lookat, c.lookfrom))
+    view = unit64(np.subtract(c.lookat, c.lookfrom))
     up = np.asarray(c.vup, np.float64)
-    across = stress._unit(up - (up @ view) * view)
+    across = unit64(up - (up @ view) * view)
     angle = 1e-7
     tilted = math.cos(angle) * view + math.sin(angle) * across
     save("vup.png", naive_and_fixed(lesson.with_camera(vup=tuple(tilted))))

@@ -13,13 +13,15 @@ import os
 
 import jax
 
+from .validate import whole_at_least
+
 
 def _wanted() -> int:
     wanted = os.environ.get("RAYTRACE_CPU_DEVICES")
     if wanted:
-        if not wanted.strip().isdigit() or int(wanted) < 1:
-            raise ValueError(f"RAYTRACE_CPU_DEVICES must be a whole number >= 1, got {wanted!r}")
-        return int(wanted)
+        text = wanted.strip()
+        value = int(text) if text.isdigit() else wanted  # else: refused, by name, as it is
+        return whole_at_least("RAYTRACE_CPU_DEVICES", value)
     if hasattr(os, "sched_getaffinity"):  # the cores this process may run on (Linux)
         return min(len(os.sched_getaffinity(0)), 8)
     return min(os.cpu_count() or 1, 8)

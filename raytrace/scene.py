@@ -48,13 +48,25 @@ DEFAULT_SCENE = "lesson_camera"
 
 @dataclasses.dataclass(frozen=True)
 class GradientSky:
+    """The book's sky: ``bottom`` at the horizon blending into ``top`` overhead (``sky.py``)."""
+
     bottom: Vec3 = (1.0, 1.0, 1.0)
     top: Vec3 = (0.5, 0.7, 1.0)
+
+    def colors(self) -> tuple[Vec3, Vec3]:
+        """``(bottom, top)``: what the kernel's sky blends (``sky.Sky``)."""
+        return self.bottom, self.top
 
 
 @dataclasses.dataclass(frozen=True)
 class ConstantSky:
+    """One colour in every direction (white: the "white furnace")."""
+
     color: Vec3 = (1.0, 1.0, 1.0)
+
+    def colors(self) -> tuple[Vec3, Vec3]:
+        """``(bottom, top)``: a gradient from the colour to itself."""
+        return self.color, self.color
 
 
 Sky = GradientSky | ConstantSky
@@ -128,7 +140,9 @@ class Scene:
 # --- validation -----------------------------------------------------------------------------
 
 
-def _suggest(key: str, allowed) -> str:
+def suggest(key: str, allowed) -> str:
+    """The end of an "unknown key" message: ``"; did you mean 'x'?"`` for a close name in
+    ``allowed``, else the allowed names."""
     close = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.6)
     return f"; did you mean '{close[0]}'?" if close else f" (allowed: {', '.join(sorted(allowed))})"
 
@@ -137,7 +151,7 @@ def _check_keys(obj: dict, path: str, required: set[str], optional: set[str]) ->
     allowed = required | optional
     for key in obj:
         if key not in allowed:
-            raise SceneError(f"{path}{key}: unknown key{_suggest(str(key), allowed)}")
+            raise SceneError(f"{path}{key}: unknown key{suggest(str(key), allowed)}")
     for key in sorted(required):
         if key not in obj:
             raise SceneError(f"{path}{key}: missing required key")
@@ -166,7 +180,9 @@ _CAMERA_KEYS = {
 }
 
 
-def _camera_from_dict(obj: Any) -> CameraSettings:
+def camera_from_dict(obj: Any) -> CameraSettings:
+    """The checked settings of a scene file's ``camera`` object (``SceneError`` names the key,
+    ``camera.vfov: ...``)."""
     obj = json_object(obj, "camera")
     _check_keys(obj, "camera.", {"image_width"}, _CAMERA_KEYS - {"image_width"})
     width = integer(obj["image_width"], "camera.image_width")
@@ -243,7 +259,7 @@ def _material_from_dict(obj: Any, path: str):
     name = obj["type"]
     if name not in MATERIALS:
         raise SceneError(
-            f"{path}.type: unknown material {json.dumps(name)}{_suggest(str(name), MATERIALS)}"
+            f"{path}.type: unknown material {json.dumps(name)}{suggest(str(name), MATERIALS)}"
         )
     host = MATERIALS[name].host
     required, optional = _keys_of(host, {"type"})
@@ -273,7 +289,7 @@ def _sky_from_dict(obj: Any) -> Sky:
     if kind is None:
         raise SceneError("sky.type: missing required key ('gradient' or 'constant')")
     raise SceneError(
-        f"sky.type: unknown sky {json.dumps(kind)}{_suggest(str(kind), {'gradient', 'constant'})}"
+        f"sky.type: unknown sky {json.dumps(kind)}{suggest(str(kind), {'gradient', 'constant'})}"
     )
 
 
@@ -283,7 +299,7 @@ def scene_from_dict(obj: Any) -> Scene:
     _check_keys(obj, "", {"camera"}, {"format", "sky"} | set(SHAPES))
     if obj.get("format", FORMAT) != FORMAT:
         raise SceneError(f"format: expected {json.dumps(FORMAT)}, got {json.dumps(obj['format'])}")
-    camera = _camera_from_dict(obj["camera"])
+    camera = camera_from_dict(obj["camera"])
     sky = _sky_from_dict(obj["sky"]) if "sky" in obj else GradientSky()
     objects = []
     for key, kind in SHAPES.items():
@@ -393,36 +409,30 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> None:
 # --- the book's scenes ----------------------------------------------------------------------
 
 
-def builtin_scene(name: str = DEFAULT_SCENE) -> Scene:
-    """One of the book's scenes shipped with raytrace: ``lesson_camera`` (the default),
-    ``lesson_wide``, ``final_cover`` or ``white_furnace``."""
-    if name not in BUILTIN_SCENES:
-        raise SceneError(f"{name}: unknown built-in scene{_suggest(name, BUILTIN_SCENES)}")
+SHIPPED_FILES = ("lesson_camera", "final_cover", "white_furnace")
+"""The built-in scenes shipped as scene files, ``raytrace/scenes/<name>.json``: each is the one
+source of its scene (``lesson_wide`` is the lesson's file seen through another camera)."""
+
+
+def _shipped(name: str) -> Scene:
     text = resources.files("raytrace").joinpath("scenes", f"{name}.json").read_text("utf-8")
     return scene_from_json(text, source=name)
 
 
-def _lesson_spheres() -> tuple[Sphere, ...]:
-    return (
-        Sphere((0.0, -100.5, -1.0), 100.0, Lambertian((0.8, 0.8, 0.0))),
-        Sphere((0.0, 0.0, -1.2), 0.5, Lambertian((0.1, 0.2, 0.5))),
-        Sphere((-1.0, 0.0, -1.0), 0.5, Dielectric(1.5)),
-        Sphere((-1.0, 0.0, -1.0), 0.4, Dielectric(1.0 / 1.5)),  # the air bubble inside the glass
-        Sphere((1.0, 0.0, -1.0), 0.5, Metal((0.8, 0.6, 0.2), 1.0)),
-    )
+def builtin_scene(name: str = DEFAULT_SCENE) -> Scene:
+    """One of the book's scenes shipped with raytrace: ``lesson_camera`` (the default),
+    ``lesson_wide``, ``final_cover`` or ``white_furnace``."""
+    if name not in BUILTIN_SCENES:
+        raise SceneError(f"{name}: unknown built-in scene{suggest(name, BUILTIN_SCENES)}")
+    return lesson_wide_scene() if name == "lesson_wide" else _shipped(name)
 
 
 def lesson_camera_scene(**camera) -> Scene:
-    """The camera lesson's scene: ground, blue ball, glass ball with an air bubble, fuzzy metal
-    ball, seen from (3, 3, 2) with ``vfov`` 20. Keyword arguments override camera settings."""
-    settings = CameraSettings(
-        image_width=400, vfov=20.0, lookfrom=(3.0, 3.0, 2.0), lookat=(0.0, 0.0, -1.0), max_depth=50
-    )
-    return (
-        Scene(settings, _lesson_spheres()).with_camera(**camera)
-        if camera
-        else Scene(settings, _lesson_spheres())
-    )
+    """The camera lesson's scene (``raytrace/scenes/lesson_camera.json``): ground, blue ball,
+    glass ball with an air bubble, fuzzy metal ball, seen from (3, 3, 2) with ``vfov`` 20.
+    Keyword arguments override camera settings."""
+    scene = _shipped("lesson_camera")
+    return scene.with_camera(**camera) if camera else scene
 
 
 def lesson_wide_scene(**camera) -> Scene:
@@ -431,19 +441,15 @@ def lesson_wide_scene(**camera) -> Scene:
 
 
 def white_furnace_scene(albedo: float = 0.5, **camera) -> Scene:
-    """One grey Lambertian ball under a constant white sky: every pixel on the ball converges to
-    exactly ``albedo`` (each bounce keeps that fraction and every path ends in the sky)."""
-    settings = CameraSettings(
-        image_width=200,
-        aspect_ratio=1.0,
-        vfov=40.0,
-        lookfrom=(0.0, 0.0, 4.0),
-        lookat=(0.0, 0.0, 0.0),
-        max_depth=50,
-    )
-    scene = Scene(
-        settings, (Sphere((0.0, 0.0, 0.0), 1.0, Lambertian((albedo,) * 3)),), ConstantSky()
-    )
+    """One grey Lambertian ball under a constant white sky (``white_furnace.json``, albedo 0.5):
+    every pixel on the ball converges to exactly ``albedo`` (each bounce keeps that fraction and
+    every path ends in the sky)."""
+    scene = _shipped("white_furnace")
+    if albedo != 0.5:
+        (ball,) = scene.spheres
+        scene = dataclasses.replace(
+            scene, spheres=(dataclasses.replace(ball, material=Lambertian((albedo,) * 3)),)
+        )
     return scene.with_camera(**camera) if camera else scene
 
 

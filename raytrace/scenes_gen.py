@@ -1,5 +1,5 @@
 """Scenes that grow: the book's final scene drawn on a wider grid, for measuring how the cost of a
-ray grows with the number of spheres.
+ray grows with the number of spheres (40 to about 100,000).
 
 The rules are the book's own (``scene.final_cover_scene``: a ground, small random balls at
 ``a + 0.9 rand, 0.2, b + 0.9 rand`` with 80% diffuse, 15% metal, 5% glass, and three big balls),
@@ -11,17 +11,17 @@ skip past does in any large scene.
 from __future__ import annotations
 
 from .scene import Scene, final_cover_scene
+from .validate import whole_at_least
 
-SCALING_GRIDS = (3, 11, 22, 45)
-"""Grid half-widths of the sphere-count axis: 40, 487 (the book's), 1,940 and 8,100 spheres."""
+SCALING_GRIDS = (3, 11, 22, 45, 158)
+"""Grid half-widths of the sphere-count axis: 40, 487 (the book's), 1,940, 8,100 and 99,857
+spheres."""
 
 
 def wide_cover_scene(grid: int, seed: int = 0, **camera) -> Scene:
     """The book's final scene with ``(2 grid)²`` small balls (fewer those too near the metal
     ball), drawn from ``seed``; keyword arguments override camera settings."""
-    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 1:
-        raise ValueError(f"grid must be a whole number >= 1, got {grid!r}")
-    return final_cover_scene(seed, grid=grid, **camera)
+    return final_cover_scene(seed, grid=whole_at_least("grid", grid), **camera)
 
 
 def scaling_scenes(grids=SCALING_GRIDS, seed: int = 0, **camera) -> dict[int, Scene]:

@@ -27,7 +27,7 @@ from .camera import Camera, initialize
 from .frames import to_frame
 from .hittable import SHAPES, nearest_hit
 from .kinds import Materials
-from .scene import CameraSettings, ConstantSky, Scene, group_by_kind
+from .scene import CameraSettings, Scene, group_by_kind
 from .sky import Sky
 
 
@@ -93,17 +93,6 @@ def distinct_objects(scene: Scene) -> dict[str, list]:
     return groups
 
 
-def _sky_colors(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(scene.sky, ConstantSky):
-        bottom = top = np.asarray(scene.sky.color, np.float64)
-    else:
-        bottom, top = (
-            np.asarray(scene.sky.bottom, np.float64),
-            np.asarray(scene.sky.top, np.float64),
-        )
-    return bottom, top
-
-
 def prepare(
     scene: Scene,
     camera: Camera | None = None,
@@ -166,7 +155,7 @@ def prepare(
     kernel_camera = dataclasses.replace(
         to_frame(cam, rotation, origin, cast), defocus=camera.defocus or not specialise
     )
-    bottom, top = _sky_colors(scene)
+    bottom, top = (np.asarray(c, np.float64) for c in scene.sky.colors())
     world = World(
         shapes=shapes,
         materials=Materials(jnp.asarray(codes), {k: cast(v) for k, v in params.items()}),

@@ -12,8 +12,10 @@ import pytest
 from helpers import schema_errors
 
 import raytrace as rt
+from raytrace.material import Dielectric, Lambertian, Metal
 from raytrace.scene import (
     BUILTIN_SCENES,
+    SHIPPED_FILES,
     SceneError,
     lesson_camera_scene,
     lesson_wide_scene,
@@ -41,40 +43,70 @@ def test_builtin_scenes_load_and_round_trip(name, tmp_path):
 SCHEMA = json.loads(resources.files("raytrace").joinpath("scene.schema.json").read_text())
 
 
-@pytest.mark.parametrize("name", BUILTIN_SCENES)
-def test_shipped_scenes_and_what_raytrace_writes_follow_the_schema(name):
+@pytest.mark.parametrize("name", SHIPPED_FILES)
+def test_shipped_scene_files_follow_the_schema(name):
     text = resources.files("raytrace").joinpath("scenes", f"{name}.json").read_text()
     assert schema_errors(json.loads(text), SCHEMA) == []
+
+
+@pytest.mark.parametrize("name", BUILTIN_SCENES)
+def test_what_raytrace_writes_follows_the_schema(name):
     assert schema_errors(scene_to_dict(rt.builtin_scene(name)), SCHEMA) == []
 
 
+def test_every_shipped_file_is_a_builtin_scene():
+    shipped = {p.name for p in resources.files("raytrace").joinpath("scenes").iterdir()}
+    assert shipped == {f"{name}.json" for name in SHIPPED_FILES}
+    assert set(SHIPPED_FILES) <= set(BUILTIN_SCENES)
+
+
 @pytest.mark.parametrize(
-    "change, where",
+    "change, where, name",
     [
-        (lambda d: d["camera"].update(vfov=180), "$.camera.vfov"),
-        (lambda d: d["camera"].pop("aspect_ratio"), "$.camera: matches 0 of the anyOf"),
-        (lambda d: d["camera"].update(lookfron=[1, 2, 3]), "$.camera.lookfron: not allowed"),
-        (lambda d: d["spheres"][0].update(radius=0), "$.spheres[0].radius"),
-        (lambda d: d["spheres"][1]["material"].update(type="glass"), "$.spheres[1].material"),
-        (lambda d: d["spheres"][1]["material"]["albedo"].append(0.5), "$.spheres[1].material"),
-        (lambda d: d.update(sky={"type": "constant"}), "$.sky"),
-        (lambda d: d.update(format="raytrace-scene/2"), "$.format"),
-        (lambda d: d["camera"].update(max_depth=2.5), "$.camera.max_depth"),
+        (lambda d: d["camera"].update(vfov=180), "$.camera.vfov: ", ""),
+        (lambda d: d["camera"].pop("aspect_ratio"), "$.camera: ", ""),
+        (lambda d: d["camera"].update(lookfron=[1, 2, 3]), "$.camera: ", "'lookfron'"),
+        (lambda d: d["spheres"][0].update(radius=0), "$.spheres[0].radius: ", ""),
+        (lambda d: d["spheres"][1]["material"].update(type="glass"), "$.spheres[1].material", ""),
+        (lambda d: d["spheres"][1]["material"]["albedo"].append(0.5), "$.spheres[1].material", ""),
+        (lambda d: d.update(sky={"type": "constant"}), "$.sky: ", ""),
+        (lambda d: d.update(format="raytrace-scene/2"), "$.format: ", ""),
+        (lambda d: d["camera"].update(max_depth=2.5), "$.camera.max_depth: ", ""),
     ],
 )
-def test_the_schema_rejects_what_raytrace_rejects(change, where):
+def test_the_schema_rejects_what_raytrace_rejects(change, where, name):
     d = doc()
     change(d)
     errors = schema_errors(d, SCHEMA)
-    assert any(e.startswith(where) for e in errors), errors
+    # The error is at the key (or, for a key not allowed, names it).
+    assert any(e.startswith(where) and name in e for e in errors), errors
     with pytest.raises(SceneError):
         scene_from_dict(d)
 
 
-def test_python_builders_equal_the_shipped_files():
-    assert lesson_camera_scene() == rt.builtin_scene("lesson_camera")
-    assert lesson_wide_scene() == rt.builtin_scene("lesson_wide")
+def test_the_lesson_scenes_are_the_book_scene_docs_model_describes():
+    # One lesson scene (its file): what docs/model.md says it is, seen through two cameras.
+    lesson, wide = lesson_camera_scene(), lesson_wide_scene()
+    assert lesson == rt.builtin_scene("lesson_camera")
+    assert wide == rt.builtin_scene("lesson_wide")
+    ground, blue, glass, bubble, metal = lesson.spheres
+    assert (ground.center, ground.radius) == ((0.0, -100.5, -1.0), 100.0)
+    assert blue.material == Lambertian((0.1, 0.2, 0.5))
+    assert glass.center == bubble.center and (glass.radius, bubble.radius) == (0.5, 0.4)
+    assert (glass.material, bubble.material) == (Dielectric(1.5), Dielectric(1.0 / 1.5))
+    assert metal.material == Metal((0.8, 0.6, 0.2), 1.0)
+    c = lesson.camera
+    assert (c.lookfrom, c.lookat, c.vfov) == ((3.0, 3.0, 2.0), (0.0, 0.0, -1.0), 20.0)
+    assert wide.spheres == lesson.spheres
+    assert (wide.camera.lookfrom, wide.camera.vfov) == ((-2.0, 2.0, 1.0), 90.0)
+    assert lesson_camera_scene(image_width=64).camera.image_width == 64
+
+
+def test_white_furnace_builder_changes_only_the_albedo():
     assert white_furnace_scene() == rt.builtin_scene("white_furnace")
+    (ball,) = white_furnace_scene(0.25).spheres
+    assert ball.material == Lambertian((0.25, 0.25, 0.25))
+    assert white_furnace_scene(0.25).camera == white_furnace_scene().camera
 
 
 def test_final_cover_has_the_books_structure():

@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from raytrace import cli, stress
+from raytrace.scene import lesson_camera_scene
 
 QUICK = stress.Size.of(True, naive=False)  # small images, few samples, no naive renders
 
@@ -103,7 +104,7 @@ def test_moved_scene_renders_the_same_image(distance):
 
 
 def test_translated_moves_spheres_and_camera_alike():
-    scene = stress._lesson(16)
+    scene = lesson_camera_scene(image_width=16)
     moved = stress.translated(scene, (1e6, -2e6, 3e6))
     offset = np.subtract(moved.camera.lookfrom, scene.camera.lookfrom)
     np.testing.assert_allclose(offset, [1e6, -2e6, 3e6])

@@ -50,7 +50,6 @@ from .cases.precision import book_scene_f32_f64 as book_scene_f32_f64
 from .measure import EXACT as EXACT
 from .measure import Result as Result
 from .measure import Size as Size
-from .measure import _unit as _unit
 from .measure import f32_f64_agreement as f32_f64_agreement
 from .oracles import ball_masks as ball_masks
 from .oracles import cone_masks as cone_masks
@@ -62,7 +61,6 @@ from .report import format_table as format_table
 from .scenes import FUZZ_NUMBERS as FUZZ_NUMBERS
 from .scenes import GREY as GREY
 from .scenes import OFFSET_DIRECTION as OFFSET_DIRECTION
-from .scenes import _lesson as _lesson
 from .scenes import fill_vfov as fill_vfov
 from .scenes import furnace_ball as furnace_ball
 from .scenes import fuzzed_scene as fuzzed_scene

@@ -12,7 +12,7 @@ from ..scene import (
     Scene,
 )
 from ..world import camera_from_settings
-from .measure import EXACT, _unit
+from .measure import EXACT, unit64
 
 # --- what a pixel sees, decided in float64 ----------------------------------------------------
 
@@ -36,8 +36,8 @@ def cone_masks(settings: CameraSettings, axis, half_angle: float, grid: int = 8)
     The square is sampled on a lattice; every point of it is within one lattice step ``delta``
     (an angle) of a lattice point, so the margin ``delta`` makes the decision rigorous.
     """
-    d = _unit(pixel_rays(settings, grid))
-    theta = np.arccos(np.clip(d @ _unit(axis), -1.0, 1.0))
+    d = unit64(pixel_rays(settings, grid))
+    theta = np.arccos(np.clip(d @ unit64(axis), -1.0, 1.0))
 
     def largest_step(a, b):
         return np.arccos(np.clip(np.sum(a * b, -1), -1.0, 1.0)).max(axis=(-2, -1))

@@ -19,10 +19,9 @@ from ..scene import (
     Metal,
     Scene,
     Sphere,
-    builtin_scene,
     white_furnace_scene,
 )
-from .measure import _unit
+from .measure import unit64
 
 GREY = Lambertian((0.5, 0.5, 0.5))
 
@@ -70,10 +69,6 @@ def translated(scene: Scene, offset) -> Scene:
 
     out = scene.with_objects([moved(o) for o in scene.objects])
     return out.with_camera(lookfrom=move(scene.camera.lookfrom), lookat=move(scene.camera.lookat))
-
-
-def _lesson(width: int) -> Scene:
-    return builtin_scene("lesson_camera").with_camera(image_width=width)
 
 
 def ground_scene(width: int, vfov: float = 30.0, lookat=(0.0, 0.5, -10.0)) -> Scene:
@@ -126,10 +121,10 @@ def fuzzed_scene(u: Sequence[float], width: int = 8) -> Scene:
         spheres.append(Sphere(tuple(float(x) for x in center), radius, material))
     lookat = origin + scale * np.array([take(-1, 1) for _ in range(3)])
     lookfrom = lookat + scale * log(0.1, 100.0) * direction()
-    view = _unit(lookat - lookfrom)
+    view = unit64(lookat - lookfrom)
     # vup at an angle 1e-6 rad .. 90 degrees from the view, toward a direction across it
     helper = np.eye(3)[int(np.argmin(np.abs(view)))]
-    across = _unit(np.cross(view, helper))
+    across = unit64(np.cross(view, helper))
     turn = take(0, 2 * math.pi)
     across = math.cos(turn) * across + math.sin(turn) * np.cross(view, across)
     tilt = log(1e-6, math.pi / 2)

@@ -27,7 +27,7 @@ from ..scene import Scene
 from ..sphere import Sphere, sphere_t
 from ..vec import dot, unit
 from ..world import prepare
-from .measure import Result, Size, _also_naive, _render
+from .measure import Result, Size, also_naive, render_image
 from .oracles import ball_masks, disk_radius_px, stray_pixels
 
 
@@ -88,8 +88,8 @@ def furnace_errors(scene: Scene, image: np.ndarray, spp: int) -> tuple[int, floa
 
 def furnace_results(group, case, scene, size: Size, spp=None, depth=50) -> list[Result]:
     spp = size.spp if spp is None else spp
-    fixed, naive = _also_naive(
-        size, lambda naive: furnace_errors(scene, _render(scene, 1, spp, depth, naive), spp)
+    fixed, naive = also_naive(
+        size, lambda naive: furnace_errors(scene, render_image(scene, 1, spp, depth, naive), spp)
     )
     n_strays, n_rel = (None, None) if naive is None else naive[:2]
     return [

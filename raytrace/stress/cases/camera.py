@@ -6,8 +6,9 @@ import math
 
 import numpy as np
 
+from ...scene import lesson_camera_scene
 from .. import peak
-from ..measure import Result, Size, _also_naive, _render, _unit
+from ..measure import Result, Size, also_naive, render_image, unit64
 from ..oracles import (
     ball_masks,
     disk_radius_px,
@@ -15,7 +16,6 @@ from ..oracles import (
     stray_pixels,
 )
 from ..scenes import (
-    _lesson,
     furnace_ball,
     ground_scene,
 )
@@ -41,8 +41,8 @@ def wide_vfov(size: Size) -> list[Result]:
     """
     scene = ground_scene(size.width * 2, vfov=179.9, lookat=(0.0, 2.0, -10.0))
     scene = scene.with_camera(focus_dist=0.1)
-    fixed, naive = _also_naive(
-        size, lambda naive: ground_errors(scene, _render(scene, 6, size.spp, 50, naive))[0]
+    fixed, naive = also_naive(
+        size, lambda naive: ground_errors(scene, render_image(scene, 6, size.spp, 50, naive))[0]
     )
     return [Result("camera", "vfov 179.9 over the ground", "stray pixels", fixed, 0, naive)]
 
@@ -50,20 +50,21 @@ def wide_vfov(size: Size) -> list[Result]:
 def vup_near_view(size: Size, angle: float = 1e-6) -> list[Result]:
     """``vup`` ``angle`` radians from the view direction: the same image as with ``vup`` at right
     angles to the view in the same plane (the camera's basis is computed in float64)."""
-    scene = _lesson(size.width).with_camera(lookfrom=(2.7, 3.1, 1.3))  # no symmetry to help
+    # No symmetry to help:
+    scene = lesson_camera_scene(image_width=size.width, lookfrom=(2.7, 3.1, 1.3))
     c = scene.camera
-    view = _unit(np.subtract(c.lookat, c.lookfrom))
+    view = unit64(np.subtract(c.lookat, c.lookfrom))
     up = np.asarray(c.vup, np.float64)
-    perpendicular = _unit(up - (up @ view) * view)
+    perpendicular = unit64(up - (up @ view) * view)
     tilted = math.cos(angle) * view + math.sin(angle) * perpendicular
     spp = max(2, size.spp // 4)
 
     def difference(naive):
-        ref = _render(scene.with_camera(vup=tuple(perpendicular)), 7, spp, 10, naive)
-        got = _render(scene.with_camera(vup=tuple(tilted)), 7, spp, 10, naive)
+        ref = render_image(scene.with_camera(vup=tuple(perpendicular)), 7, spp, 10, naive)
+        got = render_image(scene.with_camera(vup=tuple(tilted)), 7, spp, 10, naive)
         return float(np.abs(got - ref).mean())
 
-    fixed, naive = _also_naive(size, difference)
+    fixed, naive = also_naive(size, difference)
     case = f"vup {angle:g} rad from the view"
     return [Result("camera", case, "mean |difference|", fixed, 1e-4, naive)]
 
@@ -73,7 +74,7 @@ def one_pixel(size: Size) -> list[Result]:
     scene = furnace_ball(4.0, width=1, vfov=40.0)
     spp = size.spp * 256
     covered = math.pi * disk_radius_px(scene.camera, 4.0, 1.0) ** 2  # the disk is in the pixel
-    value = float(_render(scene, 8, spp, 50)[0, 0, 0])
+    value = float(render_image(scene, 8, spp, 50)[0, 0, 0])
     sigma = 0.5 * math.sqrt(covered * (1 - covered) / spp)
     z = abs(value - (1 - 0.5 * covered)) / sigma
     return [Result("camera", "1x1 image", "|value - exact| / sigma", z, 5.0)]
@@ -83,7 +84,7 @@ def one_sample(size: Size) -> list[Result]:
     """1 sample per pixel: still exact where the answer is exact."""
     scene = furnace_ball(10.0, width=size.width)
     inside, outside = ball_masks(scene.camera, (0.0, 0.0, 0.0), 1.0)
-    strays = stray_pixels(_render(scene, 9, 1, 50), inside, outside, 0.5, 1.0)
+    strays = stray_pixels(render_image(scene, 9, 1, 50), inside, outside, 0.5, 1.0)
     return [Result("camera", "1 spp", "stray pixels", strays, 0)]
 
 

@@ -14,7 +14,7 @@ from ...scene import (
     Metal,
 )
 from ...sphere import Spheres, hit_spheres
-from ..measure import Result, Size, _also_naive, _unit
+from ..measure import Result, Size, also_naive, unit64
 from ..scenes import (
     furnace_ball,
 )
@@ -32,7 +32,7 @@ def far_small_sphere(distance: float, size: Size, shape: str = "spheres") -> lis
 def far_sphere_reentry(distance: float, size: Size, shape: str = "spheres") -> list[Result]:
     """Ray-level: of a million bounces off the far object, none may meet it again."""
     scene = furnace_ball(distance, width=size.width, shape=shape)
-    fixed, naive = _also_naive(size, lambda naive: ball_reentries(scene, size.rays, naive=naive))
+    fixed, naive = also_naive(size, lambda naive: ball_reentries(scene, size.rays, naive=naive))
     noun = SHAPE_CASES[shape].noun
     what = f"of {size.rays:,} bounces: re-entering the {noun}"
     return [
@@ -60,7 +60,7 @@ def tangent_hits(size: Size) -> list[Result]:
             rec = _hit_pairs(*args, naive=naive)
             return int(np.sum(np.asarray(rec.hit & ~rec.front_face)))
 
-        fixed, naive = _also_naive(size, back_faces)
+        fixed, naive = also_naive(size, back_faces)
         results.append(
             Result(
                 "grazing",
@@ -96,8 +96,8 @@ def tangent_rays(size: Size) -> list[Result]:
     for distance in (10.0, 1e4):
         floor = 20 * 2.0**-24 * distance
         e = np.concatenate([s * np.geomspace(floor, 1e-1, n // 2) for s in (-1.0, 1.0)])
-        direction = _unit(rng.normal(size=(len(e), 3)))
-        side = _unit(np.cross(direction, rng.normal(size=(len(e), 3))))
+        direction = unit64(rng.normal(size=(len(e), 3)))
+        side = unit64(np.cross(direction, rng.normal(size=(len(e), 3))))
         origin = rng.uniform(-1, 1, (len(e), 3))
         center = origin + distance * direction + (1.0 + e)[:, None] * side
         # The truth for the float32 numbers the kernel sees, in float64.
@@ -114,7 +114,7 @@ def tangent_rays(size: Size) -> list[Result]:
             hit = np.asarray(_hit_pairs(*args, naive=naive).hit)
             return int(np.sum((hit != truth) & decidable))
 
-        fixed, naive = _also_naive(size, wrong)
+        fixed, naive = also_naive(size, wrong)
         results.append(
             Result(
                 "grazing",
@@ -132,7 +132,7 @@ def tangent_rays(size: Size) -> list[Result]:
         rec = _hit_pairs(*args, naive=naive)
         return abs(float(rec.t[0]) - 5.0)
 
-    fixed, naive = _also_naive(size, tangent_error)
+    fixed, naive = also_naive(size, tangent_error)
     results.append(Result("grazing", "exactly tangent ray", "|t - 5|", fixed, 1e-5, naive))
     return results
 

@@ -14,7 +14,7 @@ from ...scene import (
     Scene,
     Sphere,
 )
-from ..measure import Result, Size, _also_naive, _render, f32_f64_agreement, z_results
+from ..measure import Result, Size, also_naive, f32_f64_agreement, render_image, z_results
 from ..oracles import (
     ball_masks,
     cone_masks,
@@ -44,9 +44,9 @@ def inside_glass(size: Size) -> list[Result]:
     scene = Scene(settings, (Sphere((0.0, 0.0, 0.0), 1.0, Dielectric(n)),), ConstantSky())
     # The line at angle phi to the axis passes the centre at b sin(phi).
     inside, outside = cone_masks(settings, (0.0, 0.0, -1.0), math.asin(1 / (n * b)))
-    fixed, naive = _also_naive(
+    fixed, naive = also_naive(
         size,
-        lambda naive: stray_pixels(_render(scene, 3, size.spp, 20, naive), inside, outside, 1, 0),
+        lambda naive: stray_pixels(render_image(scene, 3, size.spp, 20, naive), inside, outside, 1, 0),
     )
     return [Result("glass", "camera inside glass: TIR cone", "stray pixels", fixed, 0, naive)]
 
@@ -76,10 +76,10 @@ def nested_bubble(size: Size, depth: int = 1000) -> list[Result]:
     )
     scene = Scene(settings, spheres, ConstantSky())
     inside, outside = ball_masks(settings, (0.0, 0.0, 0.0), 0.4)  # off the critical ring
-    fixed, naive = _also_naive(
+    fixed, naive = also_naive(
         size,
         lambda naive: stray_pixels(
-            _render(scene, 4, size.spp, depth, naive), inside, outside, 1, 1
+            render_image(scene, 4, size.spp, depth, naive), inside, outside, 1, 1
         ),
     )
     return [Result("glass", "nested bubble", "pixels not exactly 1", fixed, 0, naive)]
@@ -109,7 +109,7 @@ def coincident_twins(size: Size) -> list[Result]:
     def count(naive):
         return ball_reentries(twins, size.rays, naive=naive, targets=(0, 1))[0]
 
-    fixed, naive = _also_naive(size, count)
+    fixed, naive = also_naive(size, count)
     what = f"of {size.rays:,} bounces: hitting either twin"
     return [Result("overlap", "coincident duplicate ball", what, fixed, 0, naive)]
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..measure import EXACT, Result, Size, _also_naive, _render
+from ..measure import EXACT, Result, Size, also_naive, render_image
 from ..oracles import (
     ground_errors,
 )
@@ -15,8 +15,8 @@ from ..shapes import ball_reentries
 def ground(size: Size) -> list[Result]:
     """No self-hits (acne) anywhere on the ground, no darkening toward the horizon."""
     scene = ground_scene(size.width * 2)
-    fixed, naive = _also_naive(
-        size, lambda naive: ground_errors(scene, _render(scene, 2, size.spp, 50, naive))
+    fixed, naive = also_naive(
+        size, lambda naive: ground_errors(scene, render_image(scene, 2, size.spp, 50, naive))
     )
     naive = (None, None) if naive is None else naive
     case = "radius-1000 ground"
@@ -43,6 +43,6 @@ def ground_t_min_sweep(size: Size) -> list[Result]:
         def count(naive, t_min=t_min):
             return ball_reentries(scene, size.rays, naive=naive, t_min=t_min, seed=3)[0]
 
-        fixed, naive = _also_naive(size, count)
+        fixed, naive = also_naive(size, count)
         results.append(Result("ground", f"t_min = {t_min:g}", what, fixed, 0, naive))
     return results
