@@ -34,14 +34,21 @@ import raytrace
 from raytrace import accel
 from raytrace.camera import get_ray
 from raytrace.ray import Ray
-from raytrace.render import render_prepared
 from raytrace.sampling import random_unit_vector
 from raytrace.scenes_gen import wide_cover_scene
 from raytrace.sphere import hit_spheres, nearest
+from raytrace.wavefront import trace_prepared
 from raytrace.world import camera_from_settings, prepare
 
 LANES = 1024
 CALLS = 8
+
+
+def render_prepared(camera, world, key, spp, depth):
+    """A render of one prepared camera: ``(image, stats)``."""
+    image, stats = trace_prepared(jax.tree.map(lambda x: x[None], camera), world, key[None],
+                                  spp, depth)  # fmt: skip
+    return image[0], stats
 
 
 def plain(shape):
@@ -125,7 +132,7 @@ def main(argv=None):
                 np.asarray(t), np.asarray(t_ref), rtol=4e-7, atol=2e-6
             )
             mx = int(np.max(np.asarray(visits), axis=1).mean())
-            levels = f"groups of {group} ({clusters.group_lo.shape[1]})" if group else "one level"
+            levels = f"groups of {group} ({clusters.top_lo.shape[1]})" if group else "one level"
             print(
                 f"| {n} | clusters of {width} ({clusters.lo.shape[1]}), {levels} | "
                 f"{LANES * CALLS / seconds / 1e6:.2f} | {float(np.mean(visits)):.1f} | {mx} | "
@@ -219,7 +226,7 @@ def prepare_float64(scene):
 
 def boxes_entered(clusters, ray, t_hit):
     """How many boxes the ray enters before its nearest hit: the boxes the traversal visits."""
-    box_ray = Ray(accel._turn(clusters.axes, ray.origin), accel._turn(clusters.axes, ray.direction))
+    box_ray = Ray(accel.turn(clusters.axes, ray.origin), accel.turn(clusters.axes, ray.direction))
     entry = accel.box_entry(clusters.lo, clusters.hi, box_ray, t_hit)
     return jnp.sum((entry < jnp.inf) & (entry <= t_hit))
 

@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -75,6 +76,7 @@ from .hittable import T_MIN, Interval
 from .ray import Ray
 from .sphere import Spheres, sphere_t
 from .sphere import nearest as brute_nearest
+from .validate import whole_at_least
 
 MIN_SPHERES = 64
 """Below this many spheres a scene keeps the brute-force test: nothing to gain (measured)."""
@@ -105,10 +107,12 @@ class Clusters:
     each one's index in the world's spheres (-1 for padding); ``big: [m]`` int32, the spheres
     every ray tests; ``axes: [3, 3]``, the rotation from the camera frame to the boxes' frame
     (the boxes are aligned with the world's axes, along which scenes tend to be laid out).
-    Two levels: ``group_lo, group_hi: [3, G]``, the groups' boxes, and ``group_boxes: [G, 6,
-    S]``, each group's cluster boxes (``lo`` rows, then ``hi``), with ``C = G S``; one level:
-    these are empty. ``width`` (static) is ``W``; ``group`` (static) is ``S``, 0 for one
-    level."""
+
+    Levels above the clusters (``levels`` of them, static; 0: one level): each node holds
+    ``group`` (static, ``S``) nodes of the level below, the lowest ones ``S`` clusters each.
+    ``top_lo, top_hi: [3, T]`` are the top nodes' boxes (empty with no levels); ``children``,
+    from the top down, one ``[N, 6, S]`` array per level: each node's children's boxes (``lo``
+    rows, then ``hi``), so ``C = T S^levels``. ``width`` (static) is ``W``."""
 
     lo: jax.Array
     hi: jax.Array
@@ -116,11 +120,16 @@ class Clusters:
     index: jax.Array
     big: jax.Array
     axes: jax.Array
-    group_lo: jax.Array
-    group_hi: jax.Array
-    group_boxes: jax.Array
+    top_lo: jax.Array
+    top_hi: jax.Array
+    children: tuple
     width: int = dataclasses.field(metadata={"static": True})
     group: int = dataclasses.field(default=0, metadata={"static": True})
+
+    @property
+    def levels(self) -> int:
+        """How many levels of boxes stand above the clusters (static)."""
+        return len(self.children)
 
 
 def _split(centers: np.ndarray, order: np.ndarray, width: int) -> list[np.ndarray]:
@@ -145,41 +154,67 @@ def use_clusters(n_spheres: int) -> bool:
     return n_spheres >= MIN_SPHERES
 
 
+def levels_for(n_spheres: int, width: int = WIDTH, group: int = GROUP) -> int:
+    """How many levels of boxes a scene of ``n_spheres`` gets above its clusters: the fewest
+    that leave at most ``MIN_GROUPS * group`` boxes at the top (static, from the count alone).
+    The book's 487 spheres: none; 8,100: one (groups); 100,000: two."""
+    n, levels = -(-n_spheres // width), 0
+    while n > MIN_GROUPS * group:
+        n, levels = -(-n // group), levels + 1
+    return levels
+
+
 def clusters_per_group(n_spheres: int, width: int = WIDTH) -> int:
-    """``GROUP`` where a scene of ``n_spheres`` makes more than ``MIN_GROUPS`` groups of
-    clusters, else 0: one level (static, from the count alone)."""
-    n_clusters = -(-n_spheres // width)
-    return GROUP if n_clusters > MIN_GROUPS * GROUP else 0
+    """``GROUP`` where a scene of ``n_spheres`` gets levels above its clusters, else 0: one
+    level (static, from the count alone)."""
+    return GROUP if levels_for(n_spheres, width) else 0
+
+
+def _tree(centers: np.ndarray, members: np.ndarray, width: int, group: int, height: int):
+    """The clusters of ``members`` in tree order, exactly ``group ** height`` of them: median
+    splits into nodes of ``group ** (height - 1)`` clusters, each split in turn, a node's
+    missing children padded with empty clusters. A node is a subtree of the split, so its box is
+    tight."""
+    if height == 0:
+        (cluster,) = _split(centers, members, width) or [members]
+        return [cluster]
+    size = group ** (height - 1)
+    out = []
+    for node in _split(centers, members, width * size):
+        out += _tree(centers, node, width, group, height - 1) if size > 1 else [node]
+    empty = np.zeros(0, np.int64)
+    return out + [empty] * (group**height - len(out))
 
 
 def build(
     centers: np.ndarray, radii: np.ndarray, axes=None, *, width: int = WIDTH, group=None,
-    dtype=jnp.float32,
+    levels=None, dtype=jnp.float32,
 ) -> Clusters:  # fmt: skip
     """Clusters for spheres ``centers: [n, 3]``, ``radii: [n]`` (float64, the camera frame),
     as ``dtype`` arrays; ``axes: [3, 3]`` (default: the camera's) turns a camera-frame vector
-    into the frame the boxes are aligned with. ``group``: clusters per second-level box, 0 for
-    one level (default: ``clusters_per_group``)."""
+    into the frame the boxes are aligned with. ``group``: children per node of the levels above
+    the clusters, 0 for none (default: ``clusters_per_group``); ``levels``: how many (default
+    ``levels_for``; 1 when ``group`` is given)."""
     axes = np.eye(3) if axes is None else np.asarray(axes, np.float64)
     camera_centers = np.asarray(centers, np.float64).reshape(-1, 3)
     centers = camera_centers @ axes.T
     radii = np.asarray(radii, np.float64)
     big = big_spheres(radii)
     small = np.setdiff1d(np.arange(len(radii)), big).astype(np.int64)
-    group = clusters_per_group(len(small), width) if group is None else int(group)
-    if group < 0:
-        raise ValueError(f"group must be a whole number >= 0, got {group!r}")
+    if group is None:
+        group = clusters_per_group(len(small), width)
+        levels = levels_for(len(small), width) if levels is None else levels
+    group = whole_at_least("group", group, 0)
+    levels = (1 if group else 0) if levels is None else whole_at_least("levels", levels, 0)
+    if levels and group < 2:
+        raise ValueError(f"levels above the clusters need group >= 2, got group {group!r}")
     if not len(small):
         groups = []
-    elif group:
-        # First split into groups of ``group`` whole clusters, then each group into clusters:
-        # a group is a subtree of the split, so its box is tight. The last group is padded
-        # with empty clusters, so that every group has ``group`` of them.
-        empty = np.zeros(0, np.int64)
+    elif levels:
+        # Top nodes of group^levels whole clusters, each split down to its clusters (``_tree``).
         groups = []
-        for members in _split(centers, small, width * group):
-            parts = _split(centers, members, width)
-            groups += parts + [empty] * (group - len(parts))
+        for node in _split(centers, small, width * group**levels):
+            groups += _tree(centers, node, width, group, levels)
     else:
         groups = _split(centers, small, width)
     n_clusters = len(groups)
@@ -201,15 +236,22 @@ def build(
         lo, hi = lo - pad, hi + pad
     # An empty cluster's box is NaN: every comparison with it is false, so no ray enters it.
     lo[~real], hi[~real] = np.nan, np.nan
-    if group:
-        # A group's box is the union of its clusters' padded boxes: it holds every hit they do.
-        group_lo = np.nanmin(lo.reshape(-1, group, 3), axis=1)
-        group_hi = np.nanmax(hi.reshape(-1, group, 3), axis=1)
-        # Each group's cluster boxes side by side, [G, 6, S]: one contiguous read per group.
-        group_boxes = np.concatenate([lo, hi], axis=1).reshape(-1, group, 6).transpose(0, 2, 1)
+    # A node's box is the union of its children's padded boxes: it holds every hit they do.
+    # Each node's children's boxes side by side, [N, 6, S]: one contiguous read per node.
+    children = []
+    node_lo, node_hi = lo, hi
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-empty node: NaN, as it should
+        for _ in range(levels if len(small) else 0):
+            children.append(
+                np.concatenate([node_lo, node_hi], axis=1).reshape(-1, group, 6).transpose(0, 2, 1)
+            )
+            node_lo = np.nanmin(node_lo.reshape(-1, group, 3), axis=1)
+            node_hi = np.nanmax(node_hi.reshape(-1, group, 3), axis=1)
+    if children:
+        top_lo, top_hi = node_lo, node_hi
     else:
-        group_lo = group_hi = np.zeros((0, 3))
-        group_boxes = np.zeros((0, 6, 0))
+        top_lo = top_hi = np.zeros((0, 3))
     # The spheres themselves stay the very numbers brute force tests (camera frame, one cast).
     # Packed a cluster to a row, [C, 4, W] (x, y, z, radius): one contiguous read per visit.
     center = np.where(valid, camera_centers[safe], 0.0)
@@ -218,8 +260,8 @@ def build(
     cast = lambda x: jnp.asarray(x, dtype)
     return Clusters(
         cast(lo.T), cast(hi.T), cast(packed), jnp.asarray(index.reshape(-1)),
-        jnp.asarray(big), cast(axes), cast(group_lo.T), cast(group_hi.T), cast(group_boxes), width,
-        group,
+        jnp.asarray(big), cast(axes), cast(top_lo.T), cast(top_hi.T),
+        tuple(cast(c) for c in reversed(children)), width, group if children else 0,
     )  # fmt: skip
 
 
@@ -242,8 +284,9 @@ def box_entry(lo: jax.Array, hi: jax.Array, ray: Ray, t_max=jnp.inf) -> jax.Arra
     return jnp.where(hit, near, jnp.inf)
 
 
-def _turn(axes, v):
-    """``axes @ v`` written out, so that it fuses with what uses it."""
+def turn(axes: jax.Array, v: jax.Array) -> jax.Array:
+    """``axes @ v`` for ``axes: [3, 3]``, ``v: [3]``: a camera-frame vector in the boxes' frame
+    (``Clusters.axes``), written out so that it fuses with what uses it."""
     return jnp.stack([axes[r, 0] * v[0] + axes[r, 1] * v[1] + axes[r, 2] * v[2] for r in range(3)])
 
 
@@ -294,8 +337,8 @@ def _first_hit(clusters: Clusters, spheres: Spheres, ray: Ray, left, t_min, insi
         best_i = jnp.where(best_t < jnp.inf, clusters.big[k], _NONE)
     else:
         best_t, best_i = jnp.asarray(jnp.inf, dtype), jnp.int32(_NONE)
-    box_ray = Ray(_turn(clusters.axes, ray.origin), _turn(clusters.axes, ray.direction))
-    lo, hi = (clusters.group_lo, clusters.group_hi) if clusters.group else (clusters.lo, clusters.hi)
+    box_ray = Ray(turn(clusters.axes, ray.origin), turn(clusters.axes, ray.direction))
+    lo, hi = (clusters.top_lo, clusters.top_hi) if clusters.levels else (clusters.lo, clusters.hi)
     entry = box_entry(lo, hi, box_ray, jnp.minimum(best_t, t_max))
     return _Ray(ray, jnp.asarray(left, jnp.int32), inside, box_ray, entry), best_t, best_i
 
@@ -304,11 +347,12 @@ def _traversal(clusters: Clusters, t_min, t_max):
     """``(begin, more, step)`` of one ray's walk through the boxes: ``begin(r, best_t,
     best_i) -> state``, ``more(r, state) -> bool``, ``step(r, state) -> state``; the best hit
     is the state's last two entries. One level: box after box in (entry, cluster) order, until
-    the next box starts beyond the nearest hit. Two levels: one cluster per step, nearest first
-    within the group the ray is in, moving on (in the same step) to the next group in entry
-    order when no cluster left in this one starts before the nearest hit; it stops when neither
-    does. One loop, not a loop over groups around a loop over clusters: under ``vmap`` each loop
-    runs as long as its slowest lane, and nested loops would pay that at both levels."""
+    the next box starts beyond the nearest hit. More levels: one cluster per step, nearest first
+    within the lowest node the ray is in; when no cluster left there starts before the nearest
+    hit, it moves on (in the same step) to that node's parent's next child, and up, and to the
+    next top node in entry order; it stops when no row at any level may still hold the hit.
+    One loop, not a loop per level: under ``vmap`` each loop runs as long as its slowest lane,
+    and nested loops would pay that at every level."""
     s = clusters.group
 
     if not s:
@@ -329,41 +373,74 @@ def _traversal(clusters: Clusters, t_min, t_max):
 
         return begin, more, step
 
-    n_groups = clusters.group_lo.shape[1]
-    group_ids = jnp.arange(n_groups, dtype=jnp.int32)
+    n_top = clusters.top_lo.shape[1]
+    top_ids = jnp.arange(n_top, dtype=jnp.int32)
     slots = jnp.arange(s, dtype=jnp.int32)
+    levels = clusters.levels
 
-    def enter(r, g, best_t):
-        """Where the ray enters each cluster of group ``g``: ``[S]``."""
-        boxes = clusters.group_boxes[jnp.minimum(g, n_groups - 1)]
+    def enter(r, level, node, best_t):
+        """Where the ray enters each child of ``node`` (a node of ``level``, 0 the top): ``[S]``."""
+        boxes = clusters.children[level]
+        boxes = boxes[jnp.minimum(node, boxes.shape[0] - 1)]
         return box_entry(boxes[:3], boxes[3:], r.box_ray, jnp.minimum(best_t, t_max))
 
+    def nearest_child(row):
+        """The child entered first (the lowest of a tie) and the row without it."""
+        k = jnp.min(jnp.where(row == jnp.min(row), slots, s - 1))
+        return k, jnp.where(slots == k, jnp.inf, row)
+
+    def descend(r, level, node, best_t):
+        """The rows from ``level`` down for ``node``, taking the nearest child each time."""
+        nodes, rows = [], []
+        for lv in range(level, levels):
+            row = enter(r, lv, node, best_t)
+            nodes.append(node)
+            if lv < levels - 1:
+                k, row = nearest_child(row)
+                node = node * s + k
+            rows.append(row)
+        return nodes, rows
+
     def begin(r, best_t, best_i):
-        # Start in the nearest group (every value in the state derives from the ray, as
+        # Start in the nearest top node (every value in the state derives from the ray, as
         # ``shard_map`` wants of a loop's carry).
         lowest = jnp.asarray(-jnp.inf, r.entry.dtype)
-        e_first, g = _successor(r.entry, group_ids, lowest, jnp.int32(-1))
-        after = _successor(r.entry, group_ids, e_first, g)
-        return (*after, g, enter(r, g, best_t), best_t, best_i)
+        e_first, t = _successor(r.entry, top_ids, lowest, jnp.int32(-1))
+        after = _successor(r.entry, top_ids, e_first, t)
+        nodes, rows = descend(r, 0, t, best_t)
+        return (*after, tuple(nodes), tuple(rows), best_t, best_i)
 
     def more(r, state):
-        e_next, _, _, entry, best_t, _ = state
-        return _ahead(jnp.min(entry), best_t) | _ahead(e_next, best_t)
+        e_next, _, _, rows, best_t, _ = state
+        return functools.reduce(
+            jnp.logical_or, [_ahead(jnp.min(row), best_t) for row in rows], _ahead(e_next, best_t)
+        )
 
     def step(r, state):
-        e_next, g_next, g, entry, best_t, best_i = state
-        # Move on to the next group, unless a cluster of this one may still hold the hit.
-        stay = _ahead(jnp.min(entry), best_t)
-        entry = jnp.where(stay, entry, enter(r, g_next, best_t))
-        g = jnp.where(stay, g, g_next)
-        after = _successor(r.entry, group_ids, e_next, g_next)
-        e_next, g_next = jnp.where(stay, e_next, after[0]), jnp.where(stay, g_next, after[1])
-        # Visit its nearest cluster (one that turns out to start beyond the hit changes nothing).
-        e = jnp.min(entry)
-        k = jnp.min(jnp.where(entry == e, slots, s - 1))
-        entry = jnp.where(slots == k, jnp.inf, entry)
-        best_t, best_i = _visit(clusters, r, g * s + k, best_t, best_i, t_min, t_max)
-        return e_next, g_next, g, entry, best_t, best_i
+        e_next, t_next, nodes, rows, best_t, best_i = state
+        nodes, rows = list(nodes), list(rows)
+        # Level l needs a new child when no row below it may still hold the hit; the top needs
+        # its next node when no row at all may.
+        ahead = [_ahead(jnp.min(row), best_t) for row in rows]
+        spent = [~functools.reduce(jnp.logical_or, ahead[lv:]) for lv in range(levels)]
+        fresh_nodes, fresh_rows = descend(r, 0, t_next, best_t)
+        nodes = [jnp.where(spent[0], a, b) for a, b in zip(fresh_nodes, nodes, strict=True)]
+        rows = [jnp.where(spent[0], a, b) for a, b in zip(fresh_rows, rows, strict=True)]
+        after = _successor(r.entry, top_ids, e_next, t_next)
+        e_next, t_next = (jnp.where(spent[0], a, b) for a, b in zip(after, (e_next, t_next)))
+        for lv in range(levels - 1):  # a new child at the deepest row not yet spent
+            refill = spent[lv + 1] & ~spent[lv]
+            k, taken = nearest_child(rows[lv])
+            sub_nodes, sub_rows = descend(r, lv + 1, nodes[lv] * s + k, best_t)
+            rows[lv] = jnp.where(refill, taken, rows[lv])
+            for j, (a, b) in enumerate(zip(sub_nodes, sub_rows, strict=True)):
+                nodes[lv + 1 + j] = jnp.where(refill, a, nodes[lv + 1 + j])
+                rows[lv + 1 + j] = jnp.where(refill, b, rows[lv + 1 + j])
+        # Visit the nearest cluster of the lowest row (one that turns out to start beyond the
+        # hit changes nothing).
+        k, rows[-1] = nearest_child(rows[-1])
+        best_t, best_i = _visit(clusters, r, nodes[-1] * s + k, best_t, best_i, t_min, t_max)
+        return e_next, t_next, tuple(nodes), tuple(rows), best_t, best_i
 
     return begin, more, step
 
@@ -562,7 +639,10 @@ __all__ = [
     "box_entry",
     "build",
     "clusters_per_group",
+    "levels_for",
     "nearest",
+    "turn",
     "use_clusters",
+    "walk_batch",
     "without_clusters",
 ]

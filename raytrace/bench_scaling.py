@@ -1,10 +1,11 @@
 """The sphere-count axis of the benchmark: what a ray costs as the scene grows.
 
-The book's final scene drawn on wider grids (``scenes_gen``: 40, 487, 1,940 and 8,100 spheres,
-the book's camera), rendered with the clusters (``accel``) and with brute force, side by side
-in one run: render seconds, ray segments per second, and how the rays/s at the largest scene
-compare with the book's own 487 spheres. Brute force falls in proportion to the sphere count;
-the clusters should not.
+The book's final scene drawn on wider grids (``scenes_gen``: 40, 487, 1,940, 8,100 and about
+100,000 spheres, the book's camera), rendered with the clusters (``accel``) and with brute force
+(up to ``BRUTE_LIMIT`` spheres: beyond, it would take hours), side by side in one run: render
+seconds, ray segments per second, the seconds ``world.prepare`` takes and the part of them the
+clusters' build takes, and how the rays/s at each larger scene compare with the book's own 487
+spheres. Brute force falls in proportion to the sphere count; the clusters should not.
 
 ``device_report`` is ``raytrace bench --device``: the book's cover and the 8,100-sphere scene
 on whatever accelerator JAX sees, with the lane count it uses there.
@@ -15,14 +16,16 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+import time
 from pathlib import Path
 
 import jax
+import numpy as np
 
 from . import accel
 from .files import save_figure, write_atomic
-from .render import default_lanes, render_prepared
 from .scenes_gen import SCALING_GRIDS, wide_cover_scene
+from .wavefront import default_lanes, trace_prepared
 from .world import prepare
 
 
@@ -37,6 +40,9 @@ class ScalingConfig:
     repeats: int = 2
 
 
+BRUTE_LIMIT = 10_000
+"""Brute force is measured up to this many spheres (at 100,000 it traces 0.01 M rays/s)."""
+
 FULL = ScalingConfig()
 QUICK = ScalingConfig(width=200, spp=2, repeats=1)
 SMOKE = ScalingConfig(grids=SCALING_GRIDS[:2], width=24, spp=1, max_depth=4, repeats=1)
@@ -49,17 +55,21 @@ def _log(message: str) -> None:
 def _best(camera, world, spp, depth, repeats, lanes=None):
     """``(seconds, segments, compile_seconds)``: the fastest of ``repeats`` renders after one
     that compiles."""
-    key = jax.random.key(0)
-    _, first = render_prepared(camera, world, key, 1, depth, lanes=lanes)
+    camera = jax.tree.map(lambda x: x[None], camera)  # a batch of one
+
+    def run(seed, spp):
+        return trace_prepared(camera, world, jax.random.key(seed)[None], spp, depth, lanes=lanes)
+
+    _, first = run(0, 1)
     best = None
     for r in range(repeats):
-        _, stats = render_prepared(camera, world, jax.random.key(r + 1), spp, depth, lanes=lanes)
+        _, stats = run(r + 1, spp)
         if best is None or stats.seconds < best.seconds:
             best = stats
     return best.seconds, best.segments, first.compile_seconds
 
 
-def _row(spheres, variant, seconds, segments, compile_seconds):
+def _row(spheres, variant, seconds, segments, compile_seconds, prepare_seconds, build_seconds):
     return {
         "spheres": spheres,
         "variant": variant,
@@ -67,7 +77,25 @@ def _row(spheres, variant, seconds, segments, compile_seconds):
         "rays": int(segments),
         "rays_per_second": segments / seconds if seconds > 0 else None,
         "compile_seconds": round(compile_seconds, 3),
+        "prepare_seconds": round(prepare_seconds, 3),
+        "build_seconds": None if build_seconds is None else round(build_seconds, 3),
     }
+
+
+def build_seconds(scene) -> float:
+    """Seconds ``accel.build`` takes for ``scene``'s spheres (float64, the camera frame), the
+    best of two."""
+    with jax.enable_x64(True):
+        _, world = prepare(scene, dtype=np.float64)
+    spheres = accel.without_clusters(world).shapes[0]
+    center, radius = np.asarray(spheres.center), np.asarray(spheres.radius)
+    c = world.shapes[0].clusters
+    best = float("inf")
+    for _ in range(2):
+        t0 = time.perf_counter()
+        accel.build(center, radius, np.asarray(c.axes, np.float64))
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def run(config: ScalingConfig = QUICK) -> dict:
@@ -75,16 +103,21 @@ def run(config: ScalingConfig = QUICK) -> dict:
     rows = []
     for grid in config.grids:
         scene = wide_cover_scene(grid).with_camera(image_width=config.width)
+        t0 = time.perf_counter()
         camera, world = prepare(scene)
+        prepared = time.perf_counter() - t0
         n = len(scene.spheres)
-        variants = {"brute force": accel.without_clusters(world)}
-        if any(isinstance(s, accel.ClusteredSpheres) for s in world.shapes):
+        variants = {"brute force": accel.without_clusters(world)} if n <= BRUTE_LIMIT else {}
+        clustered = any(isinstance(s, accel.ClusteredSpheres) for s in world.shapes)
+        if clustered:
             variants["clusters"] = world
+        built = build_seconds(scene) if clustered else None
         for variant, w in variants.items():
             seconds, segments, compile_seconds = _best(
                 camera, w, config.spp, config.max_depth, config.repeats
             )
-            rows.append(_row(n, variant, seconds, segments, compile_seconds))
+            rows.append(_row(n, variant, seconds, segments, compile_seconds, prepared,
+                             built if variant == "clusters" else None))  # fmt: skip
             _log(f"bench: {n} spheres, {variant}: {segments / seconds / 1e6:.3f} M rays/s")
     return {
         "config": dataclasses.asdict(config),
@@ -106,10 +139,9 @@ def ratios(rows: list[dict]) -> dict:
     clustered = sorted(n for n, v in rps if v == "clusters")
     if len(clustered) >= 2:
         book = min(clustered, key=lambda n: abs(n - 487))
-        largest = clustered[-1]
-        if largest != book:
-            out[f"clusters: rays/s at {largest} / at {book} spheres"] = (
-                rps[(largest, "clusters")] / rps[(book, "clusters")]
+        for larger in (n for n in clustered if n > book):
+            out[f"clusters: rays/s at {larger} / at {book} spheres"] = (
+                rps[(larger, "clusters")] / rps[(book, "clusters")]
             )
     return out
 
@@ -128,13 +160,15 @@ def markdown(result: dict) -> str:
     lines = [
         title,
         "",
-        "| spheres | variant | render s | compile s | M rays/s |",
-        "|---:|---|---:|---:|---:|",
+        "| spheres | variant | render s | compile s | M rays/s | prepare s | build s |",
+        "|---:|---|---:|---:|---:|---:|---:|",
     ]
     for r in result["rows"]:
+        build = "-" if r.get("build_seconds") is None else f"{r['build_seconds']:.2f}"
         lines.append(
             f"| {r['spheres']} | {r['variant']} | {r['render_seconds']:.3f} | "
-            f"{r['compile_seconds']:.2f} | {r['rays_per_second'] / 1e6:.3f} |"
+            f"{r['compile_seconds']:.2f} | {r['rays_per_second'] / 1e6:.3f} | "
+            f"{r.get('prepare_seconds', 0):.2f} | {build} |"
         )
     lines += ["", "| ratio (same run) | value |", "|---|---:|"]
     lines += [f"| {k} | {v:.2f} |" for k, v in result["ratios"].items()]
@@ -201,10 +235,12 @@ def device_report(width: int = 400, spp: int = 4, max_depth: int = 50, grids=(11
 
 
 __all__ = [
+    "BRUTE_LIMIT",
     "FULL",
     "QUICK",
     "SMOKE",
     "ScalingConfig",
+    "build_seconds",
     "device_report",
     "markdown",
     "plot",

@@ -7,17 +7,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import render_prepared
 from test_render import _CompileCounter
 
 from raytrace import accel, bench_scaling
 from raytrace.camera import get_ray
 from raytrace.hittable import Interval
 from raytrace.ray import Ray
-from raytrace.render import default_lanes, render_prepared
 from raytrace.sampling import random_unit_vector
 from raytrace.scene import builtin_scene
 from raytrace.scenes_gen import SCALING_GRIDS, scaling_scenes, wide_cover_scene
 from raytrace.sphere import Spheres
+from raytrace.wavefront import default_lanes
 from raytrace.world import prepare
 
 
@@ -103,7 +104,7 @@ def test_two_levels_every_cluster_box_is_in_its_group_box_and_empty_ones_are_nev
     _, _, world = cover
     spheres = world.shapes[0].spheres
     clusters = _with_groups(world, 3).shapes[0].clusters  # 16 clusters: 6 groups, the last padded
-    assert clusters.group == 3 and clusters.group_lo.shape == (3, 6)
+    assert clusters.group == 3 and clusters.levels == 1 and clusters.top_lo.shape == (3, 6)
     index = np.asarray(clusters.index).reshape(-1, clusters.width)
     n = spheres.radius.shape[0]
     assert sorted(index[index >= 0].tolist()) == list(range(1, n))  # all but the ground
@@ -113,7 +114,7 @@ def test_two_levels_every_cluster_box_is_in_its_group_box_and_empty_ones_are_nev
     # A group's box holds each of its clusters' (padded) boxes, so it holds every hit they do.
     lo, hi = np.asarray(clusters.lo).T, np.asarray(clusters.hi).T
     group = np.arange(lo.shape[0]) // clusters.group
-    g_lo, g_hi = np.asarray(clusters.group_lo).T[group], np.asarray(clusters.group_hi).T[group]
+    g_lo, g_hi = np.asarray(clusters.top_lo).T[group], np.asarray(clusters.top_hi).T[group]
     assert np.all((g_lo <= lo)[real]) and np.all((hi <= g_hi)[real])
     # No ray, from anywhere, in any direction, enters an empty cluster's box.
     k_o, k_d = jax.random.split(key)
@@ -131,7 +132,7 @@ def test_the_group_size_follows_the_sphere_count_alone():
     _, world = prepare(wide_cover_scene(45))  # 8,100 spheres: two levels, groups of GROUP
     clusters = world.shapes[0].clusters
     assert clusters.group == accel.GROUP
-    assert clusters.lo.shape[1] == clusters.group * clusters.group_lo.shape[1]
+    assert clusters.lo.shape[1] == clusters.group * clusters.top_lo.shape[1]
     with pytest.raises(ValueError, match="group must be a whole number >= 0, got -1"):
         accel.build(np.zeros((80, 3)), np.ones(80), group=-1)
 
