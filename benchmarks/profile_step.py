@@ -1,18 +1,24 @@
-"""Where the time of a wavefront step goes: intersection, shading, random numbers, the refill.
+"""Where the time of a wavefront step goes: the walk through the boxes, the rest of the bounce
+(shading, the big spheres), and the step around the bounce (the refill, the numbers drawn ahead,
+the image).
 
 One device, the render's own step (``wavefront.step``) on a state taken far into a render (lanes
-at every depth, a steady mix of camera rays and bounces). Two measurements:
+at every depth, a steady mix of camera rays and bounces): ``--steps`` steps in one jitted loop,
+CPU time (``time.process_time``: waiting for a core does not count), the median of ``--calls``
+calls, every variant interleaved call by call so that load falls on them alike. Three variants
+of the same step split it:
 
-* **ns per lane-step**: ``--steps`` steps in one jitted loop, CPU time (``time.process_time``;
-  waiting for a core does not count), the median of ``--calls`` calls. Scenes given together are
-  measured interleaved, call by call, so that load falls on them alike.
-* **the split**: XLA's own profile of the same loop (``jax.profiler``, each compiled kernel
-  timed), every kernel put in the part of the step its code comes from (the source locations
-  XLA keeps): *random numbers* (code called from ``rng``), *camera rays* (``camera`` and the
-  wavefront's drawing ahead), *intersection* (``accel``, ``sphere``, ``hittable``), *shading*
-  (``kinds``, ``material``, ``sky``), *the step's bookkeeping* (the rest of ``wavefront.step``:
-  the image, the refill's ranks and selects). The profiler adds a little to every kernel, so the split is a share, not
-  a time; the first measurement is the time.
+* **the step**, as the renderer runs it;
+* **without the boxes**: the same world with its clustered spheres taken out (the big ones, the
+  ground, stay): what is left of the bounce is shading and the big spheres' test;
+* **around a trivial bounce**: ``trace.bounce`` replaced by one that returns its path, ends
+  about one lane in three (as the book's scenes do) and traces nothing: the refill, the draws,
+  the image.
+
+So *the walk through the boxes* = step - without the boxes; *the rest of the bounce* = without
+the boxes - around; *around the bounce* = around. (XLA's own profiler was tried for this and
+dropped: it adds about as much per kernel as a small kernel costs, so its shares follow the
+number of kernels, not their time.)
 
     RAYTRACE_CPU_DEVICES=1 .venv/bin/python benchmarks/profile_step.py [--scene final_cover]
         [--scene lesson_camera] [--scene grid45]   # gridN: scenes_gen.wide_cover_scene(N)
@@ -21,142 +27,72 @@ at every depth, a steady mix of camera rays and bounces). Two measurements:
 from __future__ import annotations
 
 import argparse
-import collections
-import glob
-import gzip
-import json
-import os
-import re
-import tempfile
+import dataclasses
 import time
-
-os.environ.setdefault("JAX_TRACEBACK_IN_LOCATIONS_LIMIT", "64")  # whole call stacks in the HLO
 
 import jax
 import numpy as np
 
 import raytrace as rt
-from raytrace import wavefront
+from raytrace import accel, wavefront
 from raytrace.scenes_gen import wide_cover_scene
 from raytrace.world import prepare
 
-PARTS = (  # (part, source files and functions): a kernel whose code calls any of them, in order
-    ("random numbers", ("rng.py",)),
-    ("camera rays", ("camera.py", "_draw", "_rays", "camera_path", "_slot_numbers")),
-    ("intersection", ("accel.py", "sphere.py", "hittable.py")),
-    ("shading", ("kinds.py", "material.py", "sky.py", "sampling.py")),
-)
-BOOKKEEPING = "the step's bookkeeping"
-
 
 def scene_of(name: str, width: int):
+    """A built-in scene, or ``gridN`` for ``scenes_gen.wide_cover_scene(N)``, this wide."""
     scene = wide_cover_scene(int(name[4:])) if name.startswith("grid") else rt.builtin_scene(name)
     return scene.with_camera(image_width=width)
 
 
-def steady_state(scene, lanes: int, warm: int, steps: int):
+def _trivial_bounce(world, u, path):
+    """A bounce that traces nothing: the same path, ended by its first random number (about
+    one lane in three, as paths on the book's scenes last about three segments)."""
+    done = u[..., 0] < 1 / 3 if u.shape[-1] else path.depth <= 1
+    return path, path.throughput * 0.5, done
+
+
+def steady_state(camera, world, lanes: int, warm: int, steps: int, trivial: bool = False):
     """``(advance, state)``: ``steps`` wavefront steps as one jitted call, and a state ``warm``
     steps into a long render."""
-    camera, world = prepare(scene)
     camera = jax.tree.map(lambda x: x[None], camera)
     key = jax.random.key(1)
     impl, key_data = str(jax.random.key_impl(key)), jax.random.key_data(key[None])
     plan = wavefront.plan_for(camera, world, key_data, impl, 10_000, 50, 0, 1)
 
     def run(state, n):
-        return jax.lax.fori_loop(0, n, lambda i, s: wavefront.step(camera, world, plan, s), state)
+        real = wavefront.bounce
+        wavefront.bounce = _trivial_bounce if trivial else real  # while tracing only
+        try:
+            return jax.lax.fori_loop(
+                0, n, lambda i, s: wavefront.step(camera, world, plan, s), state
+            )
+        finally:
+            wavefront.bounce = real
 
-    start = jax.jit(lambda: wavefront.start(camera, world, plan, lanes, wavefront.slots_for(lanes)))
-    state = jax.jit(lambda s: run(s, warm))(start())
+    slots = wavefront.slots_for(lanes)
+    state = jax.jit(lambda: wavefront.start(camera, world, plan, lanes, slots))()
+    state = jax.jit(lambda s: run(s, warm))(state)
     advance = jax.jit(lambda s: run(s, steps))
     jax.block_until_ready(advance(state))  # compiles
     return advance, state
 
 
-def _frames(hlo: str):
-    """``frame id -> [(file, function), ...]`` innermost first, from the HLO's stack frames."""
-    part = lambda a, b: hlo.split(b)[0].split(a)[1]
-    files = dict(re.findall(r'^(\d+) "(.*)"$', part("FileNames", "FunctionNames"), re.MULTILINE))
-    funcs = dict(re.findall(r'^(\d+) "(.*)"$', part("FunctionNames", "FileLocations"), re.MULTILINE))
-    locs = {
-        m[0]: (files[m[1]].rsplit("/", 1)[-1], funcs[m[2]])
-        for m in re.findall(
-            r"^(\d+) \{file_name_id=(\d+) function_name_id=(\d+)", part("FileLocations",
-                                                                           "StackFrames"), re.MULTILINE)
-    }  # fmt: skip
-    parents = {
-        m[0]: (m[1], m[2])
-        for m in re.findall(r"^(\d+) \{file_location_id=(\d+) parent_frame_id=(\d+)",
-                            hlo.split("StackFrames")[1], re.MULTILINE)
-    }  # fmt: skip
-
-    def chain(fid):
-        out, seen = [], set()
-        while fid in parents and fid not in seen:
-            seen.add(fid)
-            loc, fid = parents[fid]
-            out.append(locs[loc])
-        return out
-
-    return chain
+def without_boxes(world):
+    """``world`` with its clustered spheres taken out (the big ones they leave to every ray
+    stay), everything else as it was."""
+    shapes = []
+    for shape in world.shapes:
+        if isinstance(shape, accel.ClusteredSpheres):
+            big = shape.clusters.big
+            shape = dataclasses.replace(
+                shape.spheres, center=shape.spheres.center[big], radius=shape.spheres.radius[big]
+            )
+        shapes.append(shape)
+    return dataclasses.replace(world, shapes=tuple(shapes))
 
 
-def _part_of(stack) -> str:
-    for part, names in PARTS:
-        if any(file in names or function.split(".")[0] in names for file, function in stack):
-            return part
-    return BOOKKEEPING
-
-
-def kernel_parts(hlo: str) -> dict[str, str]:
-    """Each kernel's (fusion's) part of the step: the majority over its operations."""
-    chain = _frames(hlo)
-    out = {}
-    for m in re.finditer(r"%([\w.\-]+) = [^\n]*?\b(fusion|while|conditional|copy|scatter|"
-                         r"gather|reduce-window)\(([^\n]*)", hlo):  # fmt: skip
-        name, rest = m.group(1), m.group(3)
-        ids = re.findall(r"stack_frame_id=(\d+)", rest)
-        called = re.search(r"calls=(%[\w.\-]+)", rest)
-        if called and m.group(2) == "fusion":
-            start = hlo.find(called.group(1) + " (")
-            if start >= 0:
-                ids += re.findall(r"stack_frame_id=(\d+)", hlo[start : hlo.find("\n}\n", start)])
-        votes = collections.Counter(_part_of(chain(i)) for i in ids)
-        out[name] = votes.most_common(1)[0][0] if votes else BOOKKEEPING
-    return out
-
-
-def split(advance, state, reps: int = 3) -> dict[str, float]:
-    """Each part's share of the profiled kernels' time (self time: a loop's own overhead, not
-    its body's kernels)."""
-    parts = kernel_parts(advance.lower(state).compile().as_text())
-    with tempfile.TemporaryDirectory() as folder:
-        with jax.profiler.trace(folder, create_perfetto_trace=True):
-            for _ in range(reps):
-                state = advance(state)
-            jax.block_until_ready(state)
-        (path,) = glob.glob(f"{folder}/**/*.trace.json.gz", recursive=True)
-        with gzip.open(path) as f:
-            events = [e for e in json.load(f)["traceEvents"] if e.get("ph") == "X"]
-    by_thread = collections.defaultdict(list)
-    for e in events:
-        by_thread[e.get("pid"), e.get("tid")].append(e)
-    for thread in by_thread.values():  # self time: minus the events nested inside
-        thread.sort(key=lambda e: (e["ts"], -e["dur"]))
-        stack = []
-        for e in thread:
-            while stack and stack[-1]["ts"] + stack[-1]["dur"] <= e["ts"]:
-                stack.pop()
-            e["self"] = e["dur"]
-            if stack:
-                stack[-1]["self"] -= e["dur"]
-            stack.append(e)
-    total = collections.Counter()
-    for e in events:
-        if e["name"] in parts:
-            total[parts[e["name"]]] += e["self"]
-    whole = sum(total.values())
-    return {part: total[part] / whole for part in [*(p for p, _ in PARTS), BOOKKEEPING]}
+VARIANTS = ("the step", "without the boxes", "around a trivial bounce")
 
 
 def main(argv=None) -> int:
@@ -166,31 +102,32 @@ def main(argv=None) -> int:
     parser.add_argument("--lanes", type=int, default=wavefront.DEFAULT_LANES)
     parser.add_argument("--steps", type=int, default=64)
     parser.add_argument("--calls", type=int, default=15)
-    parser.add_argument("--no-split", action="store_true", help="only the ns per lane-step")
     args = parser.parse_args(argv)
     names = args.scene or ["final_cover"]
-    runs = {name: steady_state(scene_of(name, args.width), args.lanes, 200, args.steps)
-            for name in names}  # fmt: skip
-    cpu = {name: [] for name in names}
+    runs = {}
+    for name in names:
+        camera, world = prepare(scene_of(name, args.width))
+        worlds = {"the step": (world, False), "without the boxes": (without_boxes(world), False),
+                  "around a trivial bounce": (world, True)}  # fmt: skip
+        for variant, (w, trivial) in worlds.items():
+            runs[name, variant] = list(steady_state(camera, w, args.lanes, 200, args.steps,
+                                                    trivial))  # fmt: skip
+    cpu = {k: [] for k in runs}
     for _ in range(args.calls):
-        for name, (advance, state) in runs.items():
+        for k, run in runs.items():
             c0 = time.process_time()
-            state = jax.block_until_ready(advance(state))
-            cpu[name].append(time.process_time() - c0)
-            runs[name] = (advance, state)
+            run[1] = jax.block_until_ready(run[0](run[1]))
+            cpu[k].append(time.process_time() - c0)
+    ns = {k: float(np.median(v)) * 1e9 / (args.steps * args.lanes) for k, v in cpu.items()}
     device = f"{jax.device_count()} x {jax.devices()[0].device_kind}"
-    print(f"{device}; {args.lanes} lanes, {args.steps} steps a call, {args.calls} calls\n")
-    header = "| scene | ns per lane-step (median CPU) |"
-    if not args.no_split:
-        header += "".join(f" {part} |" for part, _ in PARTS) + f" {BOOKKEEPING} |"
-    print(header)
-    print("|---|---:|" + "---:|" * (0 if args.no_split else len(PARTS) + 1))
-    for name, (advance, state) in runs.items():
-        ns = float(np.median(cpu[name])) * 1e9 / (args.steps * args.lanes)
-        row = f"| {name} | {ns:.0f} |"
-        if not args.no_split:
-            row += "".join(f" {100 * share:.0f}% |" for share in split(advance, state).values())
-        print(row, flush=True)
+    print(f"{device}; {args.lanes} lanes, {args.steps} steps a call, median of {args.calls} calls;"
+          " CPU ns per lane-step\n")  # fmt: skip
+    print("| scene | the step | the walk through the boxes | the rest of the bounce "
+          "(shading, big spheres) | around the bounce (refill, draws, image) |")  # fmt: skip
+    print("|---|---:|---:|---:|---:|")
+    for name in names:
+        step, flat, around = (ns[name, v] for v in VARIANTS)
+        print(f"| {name} | {step:.0f} | {step - flat:.0f} | {flat - around:.0f} | {around:.0f} |")
     return 0
 
 
