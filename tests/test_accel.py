@@ -38,14 +38,15 @@ def _nearest(world, rays, leaving):
     return jax.vmap(one)(rays, leaving)
 
 
-def _with_groups(world, group):
-    """``world`` with its clusters rebuilt in two levels, ``group`` clusters to a group (from
-    the very float32 spheres the kernel tests, so the boxes are built on those numbers)."""
+def _with_groups(world, group, levels=None):
+    """``world`` with its clusters rebuilt under ``levels`` levels of boxes (default one),
+    ``group`` children to a node (from the very float32 spheres the kernel tests, so the boxes
+    are built on those numbers)."""
     shape = world.shapes[0]
     spheres = shape.spheres
     clusters = accel.build(
         np.asarray(spheres.center, np.float64), np.asarray(spheres.radius, np.float64),
-        np.asarray(shape.clusters.axes, np.float64), group=group,
+        np.asarray(shape.clusters.axes, np.float64), group=group, levels=levels,
     )  # fmt: skip
     return dataclasses.replace(world, shapes=(accel.ClusteredSpheres(spheres, clusters),))
 
@@ -124,6 +125,59 @@ def test_two_levels_every_cluster_box_is_in_its_group_box_and_empty_ones_are_nev
     assert np.any(np.asarray(entry)[:, real] < np.inf)  # the real ones are entered
 
 
+def test_every_level_holds_the_one_below_and_the_top_holds_every_cluster(cover):
+    _, _, world = cover
+    # 16 clusters, two to a node: 8 nodes above them, 4 at the top.
+    clusters = _with_groups(world, 2, 2).shapes[0].clusters
+    assert clusters.levels == 2 and [c.shape for c in clusters.children] == [(4, 6, 2), (8, 6, 2)]
+    assert clusters.top_lo.shape == (3, 4)
+
+    def boxes(row):  # [N, 6, S] -> the children's lo and hi, [N S, 3] each
+        return (row[:, :3].transpose(0, 2, 1).reshape(-1, 3),
+                row[:, 3:].transpose(0, 2, 1).reshape(-1, 3))  # fmt: skip
+
+    lo, hi = np.asarray(clusters.lo).T, np.asarray(clusters.hi).T  # [16, 3] cluster boxes
+    top, lowest = (np.asarray(c) for c in clusters.children)
+    for a, b in zip(boxes(lowest), (lo, hi), strict=True):  # the lowest nodes' children
+        np.testing.assert_array_equal(a, b)
+    node_lo, node_hi = boxes(top)  # the 8 middle nodes' boxes
+    real = ~np.isnan(lo[:, 0])
+    parent = np.arange(16) // 2
+    assert np.all((node_lo[parent] <= lo)[real]) and np.all((hi <= node_hi[parent])[real])
+    top_lo, top_hi = np.asarray(clusters.top_lo).T, np.asarray(clusters.top_hi).T
+    np.testing.assert_array_equal(top_lo, np.nanmin(node_lo.reshape(4, 2, 3), axis=1))
+    np.testing.assert_array_equal(top_hi, np.nanmax(node_hi.reshape(4, 2, 3), axis=1))
+    assert accel.levels_for(487) == 0 and accel.levels_for(8100) == 1
+    assert accel.levels_for(99_857) == 2
+
+
+def test_the_packed_walk_gives_every_lane_its_own_walk():
+    """``walk_batch`` steps only the lanes still walking, packed into fewer: each lane must end
+    where its own while_loop ends, whichever lanes shared its packs, and however many there are
+    (more than any pack holds, too)."""
+    n = 40
+    target = jnp.asarray(np.random.default_rng(3).integers(0, 9, n), jnp.int32)
+    r = (target, jnp.arange(n, dtype=jnp.float32))
+
+    def more(r, state):
+        return state[0] < r[0]
+
+    def step(r, state):
+        count, total = state
+        return count + 1, total * 1.5 + r[1]
+
+    start = (jnp.zeros(n, jnp.int32), jnp.ones(n, jnp.float32))
+    want = jax.vmap(lambda r, s: jax.lax.while_loop(lambda s: more(r, s), lambda s: step(r, s), s))(
+        r, start
+    )
+    for sizes in ((), (3,), (5, 20), (1, 2, 39)):
+        got = jax.jit(lambda r, s, sizes=sizes: accel.walk_batch(more, step, r, s, sizes=sizes))(
+            r, start
+        )
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_the_group_size_follows_the_sphere_count_alone():
     # One group would hold every cluster of the book's 487 spheres: one level, as before; and
     # so would 1,940 spheres, where one level was still the faster.
@@ -138,13 +192,14 @@ def test_the_group_size_follows_the_sphere_count_alone():
 
 
 @pytest.mark.parametrize(
-    "group", [None, 3, 16]
-)  # one level; two (the last group padded); one group
-def test_the_same_nearest_hit_as_brute_force(cover, key, group):
+    "group, levels", [(None, None), (3, 1), (16, 1), (2, 2), (2, 3)]
+)  # one level; two (the last group padded); one group; three and four levels, padded
+def test_the_same_nearest_hit_as_brute_force(cover, key, group, levels):
     _, camera, world = cover
     rays, leaving = _camera_and_bounce_rays(camera, world, key, 2048)
     if group is not None:
-        world = _with_groups(world, group)
+        world = _with_groups(world, group, levels)
+        assert world.shapes[0].clusters.levels == levels
     t_b, i_b, n_b = map(np.asarray, _nearest(accel.without_clusters(world), rays, leaving))
     t_a, i_a, n_a = map(np.asarray, _nearest(world, rays, leaving))
     assert 0.5 < np.mean(i_b >= 0) < 1.0  # both hits and misses are checked

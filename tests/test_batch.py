@@ -63,6 +63,30 @@ def test_orbit_circles_lookat_keeping_distance_and_height(vup):
     np.testing.assert_allclose(np.cross(radial, following) @ axis, np.sin(2 * np.pi / n))
 
 
+def test_the_orbit_tilts_and_scales_and_survives_looking_along_vup():
+    settings = tiny_scene(lookfrom=(1.0, 2.0, 3.0), lookat=(0.0, 0.5, -1.0)).camera
+    orbit = batch.Orbit(settings)
+    lookat = np.asarray(settings.lookat)
+    np.testing.assert_array_equal(orbit.lookfrom(), settings.lookfrom)  # its own view, exactly
+    for turn, elevation, distance in ((30.0, 10.0, 2.0), (-150.0, 60.0, 7.5), (90.0, -45.0, 1.0)):
+        offset = orbit.lookfrom(turn, elevation, distance) - lookat
+        np.testing.assert_allclose(np.linalg.norm(offset), distance, rtol=1e-12)
+        np.testing.assert_allclose(np.degrees(np.arcsin(offset[1] / distance)), elevation,
+                                   atol=1e-9)  # fmt: skip
+    # Looking straight down vup (no scene may, but an elevation slider at its end comes close):
+    # no radial part, yet the sliders still tilt it off the axis.
+    from types import SimpleNamespace
+
+    above = batch.Orbit(SimpleNamespace(lookfrom=(0.0, 5.0, 0.0), lookat=(0.0, 0.0, 0.0),
+                                        vup=(0.0, 1.0, 0.0)))  # fmt: skip
+    assert above.elevation == 90.0
+    np.testing.assert_array_equal(above.lookfrom(45.0), [0.0, 5.0, 0.0])  # turning: in place
+    tilted = above.lookfrom(0.0, 30.0)
+    assert np.all(np.isfinite(tilted))
+    np.testing.assert_allclose(np.linalg.norm(tilted), 5.0)
+    np.testing.assert_allclose(tilted[1], 5.0 * np.sin(np.radians(30.0)), atol=1e-9)
+
+
 def test_orbit_of_one_and_bad_counts():
     settings = tiny_scene().camera
     one = batch.orbit_cameras(settings, 1)
