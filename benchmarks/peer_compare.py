@@ -22,7 +22,9 @@ taken within each round. A failed check exits with status 1 and prints no ratio.
         --llvm /usr/lib/x86_64-linux-gnu/libLLVM.so.19.1 --spp 8 32 --rounds 3
 
 ``--scene`` takes any scene file or built-in name (default ``final_cover``, 400x225, depth 50);
-``--width`` changes its width.
+``--width`` changes its width. Both use the cores this process may run on (raytrace one device
+per core, Mitsuba as many threads): ``taskset -c 0 .venv/bin/python benchmarks/peer_compare.py
+...`` compares one core with the same one.
 """
 
 from __future__ import annotations
@@ -66,13 +68,13 @@ def raytrace_pair(scene, spp, depth, seed):
     }
 
 
-def mitsuba_pair(python, llvm, scene_path, spp, depth):
+def mitsuba_pair(python, llvm, scene_path, spp, depth, threads):
     env = dict(os.environ)
     if llvm:
         env["DRJIT_LIBLLVM_PATH"] = llvm
     out = subprocess.run(
         [python, str(HERE / "mitsuba_peer.py"), str(scene_path), "--spp", str(spp),
-         "--depth", str(depth), "--repeats", "1"],
+         "--depth", str(depth), "--repeats", "1", "--threads", str(threads)],
         env=env, capture_output=True, text=True, check=True,
     )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -100,7 +102,10 @@ def main(argv=None) -> int:
     parser.add_argument("--depth", type=int, default=50)
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args(argv)
+    # The same cores for both: raytrace a device per core this process may use, Mitsuba as many
+    # threads (``taskset -c 0 ...`` compares one core with one core).
     rt.use_all_cpu_cores()
+    threads = jax.device_count()
     name = args.scene
     scene = rt.builtin_scene(name) if name in rt.BUILTIN_SCENES else load_scene(name)
     if args.width:
@@ -108,7 +113,7 @@ def main(argv=None) -> int:
     c = scene.camera
     device = f"{jax.device_count()} x {jax.devices()[0].device_kind}"
     print(f"{name}, {c.image_width}x{c.image_height}, depth {args.depth}; raytrace on {device}, "
-          f"{os.cpu_count()} cores; {args.rounds} rounds\n")  # fmt: skip
+          f"Mitsuba on {threads} threads; {args.rounds} rounds\n")  # fmt: skip
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "scene.json"
         save_scene(scene, path)
@@ -117,7 +122,7 @@ def main(argv=None) -> int:
         for r in range(args.rounds):
             for spp in args.spp:  # alternately: load falls on both alike
                 ours = raytrace_pair(scene, spp, args.depth, 2 * r + 1)
-                peer = mitsuba_pair(args.mitsuba, args.llvm, path, spp, args.depth)
+                peer = mitsuba_pair(args.mitsuba, args.llvm, path, spp, args.depth, threads)
                 problems = check(ours, peer)
                 if problems:
                     print(f"{spp} spp: the two disagree, no ratio:", "; ".join(problems))
