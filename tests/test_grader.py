@@ -714,7 +714,7 @@ def test_the_sandbox_library_imports_and_its_stand_ins_say_what_they_hold_back()
     from raytrace.grading import view
 
     code = (
-        "import raytrace, raytrace.grading.kernel.serve, raytrace.render\n"
+        "import raytrace, raytrace.grading.kernel.serve, raytrace.rendering\n"
         "from raytrace.grading import check, score, grading\n"
         "from raytrace.grading.pictures import show_camera_basis\n"
         "assert grading() and show_camera_basis(None) is None and check('x', None) is None\n"
@@ -727,7 +727,7 @@ def test_the_sandbox_library_imports_and_its_stand_ins_say_what_they_hold_back()
                          env={"PYTHONPATH": str(view.build("01")), "JAX_PLATFORMS": "cpu"},
                          cwd="/", check=True)  # fmt: skip
     assert "raytrace.camera.camera_basis is held back while the grader runs" in out.stdout
-    assert "['raytrace.camera.camera_basis', 'raytrace.render.render']" in out.stdout
+    assert "['raytrace.camera.camera_basis', 'raytrace.rendering.render']" in out.stdout
 
 
 def test_a_delegated_cgroup_caps_a_submission_and_none_is_made_where_none_is_delegated(tmp_path):

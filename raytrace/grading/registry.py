@@ -53,6 +53,7 @@ STUDENT_LIBRARY = (
     "raytrace.material",
     "raytrace.progress",
     "raytrace.ray",
+    "raytrace.rng",
     "raytrace.sampling",
     "raytrace.scene",
     "raytrace.sky",
