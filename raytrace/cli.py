@@ -321,7 +321,7 @@ def _add_bench_parser(commands) -> _Parser:
     bench.add_argument(
         "--scaling",
         action="store_true",
-        help="instead: time against sphere count, 40 to 8,100 spheres, brute force beside the "
+        help="instead: time against sphere count, 40 to about 100,000 spheres, brute force beside the "
         "clusters (DIR/scaling.json, .md, .png)",
     )
     bench.add_argument(
