@@ -1,6 +1,6 @@
 """Progress reports for a long render: a bar in a notebook, a line in a terminal.
 
-``rt.render(..., progress=True)`` (and ``render_batch``, ``render_seeds``) reports between kernel
+``rt.render(..., progress=True)`` (and ``render_with_stats``, ``render_batch``) reports between kernel
 calls. ``resolve`` turns the ``progress`` argument into the callback the renderer calls:
 
 * ``True`` in Jupyter or Colab: a ``tqdm.auto`` bar (the ``notebook`` extra) of samples done,
