@@ -546,6 +546,20 @@ def metal_ball_fills_80_percent():
     s = 0.5 / math.dist(lookfrom, lookat)
     return dict(lookfrom=lookfrom, lookat=lookat, vfov=math.degrees(2 * math.atan(s / math.sqrt(1 - s * s) / 0.8)))
 """,
+    # The fix lesson 03 teaches: one key for each draw. get_ray is graded with a correct
+    # sample_square, then run with this one for the "with your own" note, which must stay empty.
+    "get_ray with a sample_square that splits its key": """
+import jax, jax.numpy as jnp
+import raytrace as rt
+def sample_square(key):
+    kx, ky = jax.random.split(key)
+    return jnp.array([jax.random.uniform(kx, minval=-0.5, maxval=0.5),
+                      jax.random.uniform(ky, minval=-0.5, maxval=0.5)])
+def get_ray(camera, key, i, j):
+    offset = sample_square(key)
+    target = camera.pixel00_loc + (i + offset[0]) * camera.pixel_delta_u + (j + offset[1]) * camera.pixel_delta_v
+    return rt.Ray(camera.center, target - camera.center)
+""",
     "image_height_for by floor division": """
 import math
 def image_height_for(image_width, aspect_ratio):
@@ -578,6 +592,7 @@ def test_equivalent_answers_get_full_marks(label):
         assert failed == ["works under jax.jit, as without it (traced i and j)"], result.feedback()
         return
     assert result.points == result.max_points, result.feedback()
+    assert "would fail" not in result.note, result.feedback()  # no false alarm on a helper
 
 
 @pytest.mark.parametrize("exercise", list(registry.EXERCISES))

@@ -43,8 +43,8 @@ def execute(fn: Callable, op: str, args: tuple, axes=None, limit: int = LOOP_LIM
 
     if op == "call":
         return fn(*args)
-    if op == "jit":
-        return jax.jit(fn)(*args)
+    if op == "jit":  # a new function each time: jit's cache must not keep swapped helpers
+        return jax.jit(lambda *a: fn(*a))(*args)
     if op != "over":
         raise ValueError(f"unknown operation {op!r}")
 
