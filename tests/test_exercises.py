@@ -76,6 +76,41 @@ def assert_no_code(text: str) -> None:
     assert found is None, f"code-like text {found.group(0)!r} in: {text}"
 
 
+WHOLE = re.compile(r'#\s*Whole question, "([^"]+)":\s*(.*)')
+
+
+def whole_question_slips(exercise: str, question: str) -> dict[str, str]:
+    """The slips an exercise's source marks as breaking the whole idea of a question (so they
+    may cost more than half its points): ``# Whole question, "TAG": why`` lines inside the
+    solution of that question's function (the students' notebooks never hold them)."""
+    path = exercise_source(exercise)
+    found = {}
+    for kind, text in notebooks.parse(path.read_text(encoding="utf-8")):
+        if kind != "code" or f"def {question}(" not in text:
+            continue
+        inside = False
+        for line in text.split("\n"):
+            inside = {notebooks.BEGIN: True, notebooks.END: False}.get(line.strip(), inside)
+            match = WHOLE.search(line) if inside else None
+            if match:
+                found[match.group(1)] = match.group(2)
+    return found
+
+
+def exercise_source(exercise: str) -> Path:
+    return SOURCE / f"{exercise}.py"
+
+
+def assert_charged_once(exercise: str, name: str, result, whole: str | None = None) -> None:
+    """One slip costs at most half of its question's points, unless the exercise's source marks
+    it as breaking the whole idea of the question."""
+    lost = result.max_points - result.points
+    if 2 * lost > result.max_points:
+        assert whole, f"one slip lost {lost}/{result.max_points}: {result.feedback()}"
+        marked = whole_question_slips(exercise, name)
+        assert whole in marked, f"{exercise}'s source does not mark {whole!r}: {marked}"
+
+
 @pytest.mark.parametrize("exercise", list(registry.EXERCISES))
 def test_solutions_get_full_marks(exercise):
     for name, result in grade(exercise, namespace(exercise)).items():
@@ -172,7 +207,7 @@ MISTAKES = [
     ("05-practice-camera", "upside_down",
      [("lookfrom=(-2.0, 2.0, 1.0), lookat=(0.0, 0.0, -1.0), vup=(0.0, -1.0, 0.0)",
        "lookfrom=(-2.0, -2.0, 1.0), lookat=(0.0, 0.0, -1.0), vup=(0.0, 1.0, 0.0)")],
-     "camera below the ground"),
+     "camera below the ground", "turned without vup"),
     ("07-fit-the-camera", "image_loss",
      [("return jnp.mean((image - target) ** 2)", "return jnp.sum((image - target) ** 2)")],
      "summed, not averaged"),
@@ -234,7 +269,7 @@ SYMPTOMS = [
     ("01-camera-basis", "camera_basis", [("v = jnp.cross(w, u)", "v = vup")],
      r"v for lookfrom=\(-2, 2, 1\).* is [\d.]+ degrees away from the picture's up"),
     ("01-camera-basis", "camera_basis", [("jnp.linalg.norm(lookfrom - lookat)", "jnp.linalg.norm(lookfrom)")],
-     r"u for lookfrom=\(0, 0, 0\), lookat=\(0, 0, -1\), vup=\(0, 1, 0\) contains NaN"),
+     r"w for lookfrom=\(0, 0, 0\), lookat=\(0, 0, -1\), vup=\(0, 1, 0\) contains NaN"),
     ("01-camera-basis", "camera_basis", [("return u, v, w", "return w, v, u")],
      r"w .* is 90 degrees away from"),
     ("01-camera-basis", "camera_basis", [("u = jnp.cross(vup, w)", "u = jnp.cross(vup, lookat)")],
@@ -246,10 +281,12 @@ SYMPTOMS = [
      r"the viewport's width over its height is 0\.56"),
     ("02-field-of-view", "image_height_for",
      [("max(1, int(image_width / aspect_ratio))", "max(1, image_width / aspect_ratio)")],
-     r"should return a whole number \(an int\), got 225 for"),
+     r"for image_width=400, aspect_ratio=1.778 it returned 225.0, a float: a height in pixels "
+     r"should be an int"),
     ("02-field-of-view", "image_height_for",
      [("int(image_width / aspect_ratio)", "int(image_width * aspect_ratio)")],
-     r"711 rows for image_width=400, aspect_ratio=1.778: that makes the aspect ratio 0.5626"),
+     r"711 rows for image_width=400, aspect_ratio=1.778: that makes the aspect ratio 0.5626",
+     "ratio inverted"),
     ("03-viewport-and-pixels", "viewport_vectors", [("viewport_width * u", "viewport_width * v")],
      r"viewport_u .* degrees away from the camera's right"),
     ("03-viewport-and-pixels", "viewport_vectors", [("viewport_height * -v", "viewport_height * -u")],
@@ -276,20 +313,21 @@ SYMPTOMS = [
     ("04-get-ray", "sample_square",
      [("jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5)",
        "jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5) ** 3 * 4")],
-     r"of the values of the first offset \(across\) fall in the (\w+ tenth from the left)"),
+     r"the first offset \(across\) is not spread evenly over the range it covers: \d+% of its "
+     r"values fall in the \w+ tenth from the left of that range"),
     ("04-get-ray", "get_ray", [("(j + offset[1])", "(j + 0.0)")],
-     r"rays for pixel \(i=3, j=2\): the jitter down \(in pixels\) is always 0: nothing varies"),
+     r"rays for pixel \(i=3, j=2\): the jitter down \(in pixels\) is always -?0: nothing varies"),
     ("04-get-ray", "get_ray",
      [("rt.Ray(camera.center, pixel_sample - camera.center)",
        "rt.Ray(camera.pixel00_loc, pixel_sample - camera.center)")],
-     r"the ray starts [\d.]+ units away from the camera centre"),
+     r"the rays start up to [\d.]+ units away from the camera centre"),
     ("04-get-ray", "get_ray", [("pixel_sample - camera.center)", "camera.center - pixel_sample)")],
      r"some rays for pixel \(i=2, j=1\) never reach the viewport"),
     ("04-get-ray", "get_ray", [("(i + offset[0])", "(int(i) + offset[0])")],
      r"get_ray fails under jax.jit, where i and j are traced"),
     ("04-get-ray", "get_ray", [("offset = sample_square(key)", "offset = sample_square(key) + 0.5")],
-     (r"rays for pixel \(i=2, j=1\) cross the viewport outside that pixel: on average at pixel "
-     r"\(2.5, 1.\d+\)")),
+     (r"rays for pixel \(i=2, j=1\) cross the viewport on average at pixel \(2.\d+, 1.\d+\), off "
+     r"that pixel's centre")),
     ("04-get-ray", "camera_rays",
      [("    per_sample = jax.vmap(",
        ("    keys = jax.vmap(jax.vmap(lambda n: jax.random.split(jax.random.fold_in(key, n), "
@@ -318,13 +356,14 @@ SYMPTOMS = [
      r"the metal ball fills [\d.]+% of the image height, outside 77% to 83%"),
     ("05-practice-camera", "centre_the_glass_ball",
      [("lookat=(-1.0, 0.0, -1.0), vfov=30.0", "lookat=(0.0, 0.0, -1.2), vfov=30.0")],
-     r"the glass ball's centre lands at pixel \([\d.]+, [\d.]+\); the image centre is \(200, 112.5\)"),
+     r"the glass ball's centre lands at pixel \([\d.]+, [\d.]+\); the image centre is \(200, 112.5\)",
+     "not centred"),
     ("05-practice-camera", "frame_all_three_balls", [("lookfrom=(0.0, 2.0, 3.0)", "lookfrom=(0.0, 0.5, 0.2)")],
-     r"the \w+ ball spans x -?\d+\.\.-?\d+, y"),
+     r"cut off by an edge: the blue ball, .*\(the \w+ ball spans x -?\d+\.\.-?\d+, y"),
     ("06-defocus-blur", "defocus_disk", [("defocus_radius * u, defocus_radius * v", "u, v")],
      r"the length of defocus_disk_u for defocus_angle 10 at focus_dist 3.4 is"),
     ("06-defocus-blur", "defocus_disk", [("defocus_radius * u, defocus_radius * v", "defocus_radius * u, defocus_radius * u")],
-     r"defocus_disk_v for defocus_angle 10 at focus_dist 3.4 is 90 degrees away from v"),
+     r"defocus_disk_v for defocus_angle 10 at focus_dist 3.4 is 90 degrees away from the line of v"),
     ("06-defocus-blur", "defocus_ray",
      [("p = rt.sampling.random_in_unit_disk(key_lens)", "p = offset")],
      r"76% of the ray origins lie within half the disk's radius"),
@@ -347,14 +386,16 @@ SYMPTOMS = [
 
 
 @pytest.mark.parametrize(
-    ("exercise", "name", "edits", "pattern"), SYMPTOMS,
+    ("exercise", "name", "edits", "pattern", "whole"), [(*m, None)[:5] for m in SYMPTOMS],
     ids=[f"{m[1]}: {m[2][0][1][:40]}" for m in SYMPTOMS],
 )  # fmt: skip
-def test_each_unnamed_mistake_loses_points_and_says_what_it_did(exercise, name, edits, pattern):
+def test_each_unnamed_mistake_loses_points_and_says_what_it_did(exercise, name, edits, pattern,
+                                                                 whole):  # fmt: skip
     result = grade(exercise, namespace(exercise, edits), only=name)[name]
     assert result.points < result.max_points, result.feedback()
     assert re.search(pattern, first_message(result)), result.feedback()
     assert_no_code(result.feedback())
+    assert_charged_once(exercise, name, result, whole)
 
 
 def test_a_camera_below_the_ground_loses_one_check():
@@ -415,27 +456,29 @@ def test_numbers_print_as_a_student_writes_them():
 
 
 @pytest.mark.parametrize(
-    ("exercise", "name", "edits", "mistake"), MISTAKES, ids=[f"{m[1]}: {m[3]}" for m in MISTAKES]
-)
-def test_each_known_mistake_loses_points_and_gets_its_hint(exercise, name, edits, mistake):
+    ("exercise", "name", "edits", "mistake", "whole"), [(*m, None)[:5] for m in MISTAKES],
+    ids=[f"{m[1]}: {m[3]}" for m in MISTAKES],
+)  # fmt: skip
+def test_each_known_mistake_loses_points_and_gets_its_hint(exercise, name, edits, mistake, whole):
     result = grade(exercise, namespace(exercise, edits), only=name)[name]
     assert result.points < result.max_points, result.feedback()
     assert mistake in result.mistakes, result.feedback()
     assert result.hints[result.mistakes.index(mistake)] in result.feedback()
     assert_no_code(result.feedback())
     assert first_message(result), result.feedback()
+    assert_charged_once(exercise, name, result, whole)
 
 
 @pytest.mark.parametrize(
     ("exercise", "edits", "at_fault", "graded_with"),
     [("04-get-ray", [("minval=-0.5, maxval=0.5", "minval=0.0, maxval=1.0")], "sample_square",
-      {"get_ray": "rays for pixel (i, j) cross the viewport inside that pixel",
+      {"get_ray": "rays for pixel (i, j) aim at that pixel's centre",
        "camera_rays": "every ray crosses the viewport inside its own pixel"}),
      ("04-get-ray", [("(i + offset[0]) * camera.pixel_delta_u", "(j + offset[0]) * camera.pixel_delta_u"),
        ("(j + offset[1]) * camera.pixel_delta_v", "(i + offset[1]) * camera.pixel_delta_v")], "get_ray",
       {"camera_rays": "every ray crosses the viewport inside its own pixel"}),
      ("02-field-of-view", [("max(1, int(image_width / aspect_ratio))", "max(1, math.ceil(image_width / aspect_ratio))")],
-      "image_height_for", {"viewport_size": "the width uses the real image ratio"}),
+      "image_height_for", {"viewport_size": "the width over the height is the image's real ratio"}),
      ("06-defocus-blur", [("jnp.tan(jnp.deg2rad(defocus_angle) / 2)", "jnp.tan(defocus_angle / 2)")],
       "defocus_disk", {})],
     ids=["sample_square", "get_ray", "image_height_for", "defocus_disk"],

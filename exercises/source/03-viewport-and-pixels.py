@@ -35,10 +35,10 @@ check("viewport_vectors", viewport_vectors)
 # ## The pixel grid
 #
 # The camera sits at `center` and looks down `-w`; the viewport's centre is `focus_dist` in front
-# of it. Return `(pixel00_loc, pixel_delta_u, pixel_delta_v)`:
-#
-#     viewport_upper_left = center - focus_dist * w - viewport_u / 2 - viewport_v / 2
-#     pixel00_loc = viewport_upper_left + 0.5 * (pixel_delta_u + pixel_delta_v)
+# of it. Return `(pixel00_loc, pixel_delta_u, pixel_delta_v)`: the step from one pixel to the next
+# across the picture and down it, and the centre of the top-left pixel. A pixel is a small square
+# of the viewport, not a point on its corner: find the viewport's upper-left corner first, then
+# that square's centre.
 
 
 # %%

@@ -46,6 +46,8 @@ if not grading():
 # %%
 def centre_the_glass_ball():
     ### BEGIN SOLUTION
+    # Whole question, "not centred": a camera whose aim misses the glass ball misses the task's
+    # one goal (it keeps the point for settings the camera accepts).
     return dict(lookfrom=(-2.0, 1.0, 2.0), lookat=(-1.0, 0.0, -1.0), vfov=30.0)
     ### END SOLUTION
 
@@ -113,6 +115,8 @@ show_practice(metal_ball_fills_80_percent)
 # %%
 def upside_down():
     ### BEGIN SOLUTION
+    # Whole question, "turned without vup": moving the camera under the ground to look up at the
+    # scene breaks the rule and leaves the picture the right way up; the task is turning vup.
     return dict(lookfrom=(-2.0, 2.0, 1.0), lookat=(0.0, 0.0, -1.0), vup=(0.0, -1.0, 0.0), vfov=60.0)
     ### END SOLUTION
 

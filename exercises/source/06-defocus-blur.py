@@ -4,10 +4,10 @@
 # A real lens gathers light over an aperture, so only one plane, at `focus_dist`, is sharp. The
 # book models it with a thin lens: rays start at random points of a **defocus disk** around the
 # camera centre, perpendicular to the view, and every ray of one pixel sample passes through the
-# same point of the focus plane. The disk's size is given by `defocus_angle`, the angle of the
-# cone from the disk to a point on the focus plane:
-#
-#     defocus_radius = focus_dist * tan(radians(defocus_angle) / 2)
+# same point of the focus plane. Those rays make a cone: its base is the defocus disk, its apex
+# the point on the focus plane, `focus_dist` in front of the camera. `defocus_angle` is the
+# cone's whole angle at its apex, in degrees; it is what the camera is given, and the disk's size
+# follows from it.
 #
 # The library's camera (`raytrace.initialize(..., defocus_angle=10, focus_dist=3.4)`) already has
 # `defocus_disk_u` and `defocus_disk_v`; here you compute them, then shoot rays from the disk.
@@ -23,7 +23,9 @@ from raytrace.grading.pictures import show_defocus
 # %% [markdown]
 # ## The disk
 #
-# Return `(defocus_disk_u, defocus_disk_v)`: the disk's radius times `u` and times `v`.
+# Return `(defocus_disk_u, defocus_disk_v)`: the vectors from the disk's centre to its edge,
+# along `u` and along `v`. Draw the cone from the side, with its apex on the focus plane, and find
+# the disk's radius from `defocus_angle` and `focus_dist` (a `defocus_angle` of 0 is a pinhole).
 
 
 # %%
@@ -41,10 +43,11 @@ check("defocus_disk", defocus_disk)
 # %% [markdown]
 # ## Rays from the disk
 #
-# Return the ray for pixel `(i, j)`: pick the pixel sample as in exercise 4, pick a point `p`
-# uniformly in the unit disk (`rt.sampling.random_in_unit_disk(key)`, or your own), start the ray
-# at `center + p[0] * defocus_disk_u + p[1] * defocus_disk_v`, and aim it at the pixel sample.
-# Use separate keys for the two draws.
+# Return the ray for pixel `(i, j)` of this thin lens. It starts at a random point of the defocus
+# disk, every point of the disk's area equally likely (`rt.sampling.random_in_unit_disk(key)`
+# gives a point of the unit disk, or write your own), and it passes through a random point of
+# pixel `(i, j)` on the focus plane, as in exercise 4: wherever on the lens a ray of one pixel
+# sample starts, it meets that sample's point. Use separate keys for the two draws.
 
 
 # %%

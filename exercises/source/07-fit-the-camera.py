@@ -16,9 +16,9 @@
 # %%
 import jax
 import jax.numpy as jnp
-import matplotlib.pyplot as plt
 
 from raytrace.grading import check, score
+from raytrace.grading.pictures import show_fit
 
 # %% [markdown]
 # ## The picture to fit
@@ -38,7 +38,7 @@ def ball_sizes(vfov):
 
 
 target = ball_sizes(30.0)  # the picture taken with the camera we want to recover
-print("sizes at vfov 30:", target, " at vfov 40:", ball_sizes(40.0))
+print("sizes at vfov 30:", target, " at vfov 36:", ball_sizes(36.0))
 
 # %% [markdown]
 # ## A loss
@@ -107,21 +107,12 @@ check("fit_vfov", fit_vfov)
 # %% [markdown]
 # ## Your fit
 #
-# The loss after every number of steps of your fit, from 40 degrees: it should fall steadily to
-# nearly zero. A curve that rises, or stays flat, names the step that is wrong.
+# Your fit from 36 degrees, lesson 08's start, after every ten steps (left) beside the
+# reference's (right): `vfov` should settle on the target's 30 (the dashed line), and the loss
+# fall steadily to nearly zero. A curve that rises, or stays flat, names the step that is wrong.
 
 # %%
-try:
-    losses = [float(image_loss(ball_sizes(fit_vfov(target, 40.0, n, 1000.0)), target))
-              for n in range(0, 101, 10)]
-    plt.figure(figsize=(5, 3))
-    plt.semilogy(range(0, 101, 10), [max(v, 1e-16) for v in losses], "o-")
-    plt.xlabel("steps")
-    plt.ylabel("image_loss")
-    plt.title("your fit of vfov, from 40 degrees")
-    plt.show()
-except NotImplementedError:
-    print("write the three functions above first")
+show_fit(fit_vfov)
 
 # %% [answer] why-silhouettes
 # Lesson 08 fits the balls' albedos with the plain gradient of a render, but needs a special

@@ -1,7 +1,11 @@
 """The grading model: a question is a list of checks, each worth points, plus known mistakes.
 
 A :class:`Check` runs the student's function on chosen inputs and raises :class:`Failure` (or any
-exception) when the answer is wrong. A :class:`Mistake` recognises one named wrong answer by its
+exception) when the answer is wrong. Each check measures one property, so one slip fails the
+checks of what it broke and no more: a check that cannot measure its property because another
+check found something it needs broken raises :class:`NotJudged` and is not charged, and a check
+may ask whether an earlier one passed (:func:`passed`; a hidden check judges on fresh inputs
+only the properties the visible checks found right, :func:`found_right`). A :class:`Mistake` recognises one named wrong answer by its
 behaviour (what the function returns, never how its code reads) and carries the hint to show.
 ``run_question`` is the one place a score is computed: the check cell in the notebook and the
 batch grader both call it, so they always agree. A check never holds the student's function, only
@@ -27,6 +31,12 @@ MESSAGE_LIMIT = 300  # characters of an error message shown to a student
 
 class Failure(AssertionError):
     """A check failed; the message says what was expected and what came back."""
+
+
+class NotJudged(Failure):
+    """The check cannot measure its property: something it needs is broken, and another check of
+    the question says so. It is not charged (its points are kept) when another check failed;
+    raised while every other check passes, it is charged like any failure."""
 
 
 class TimeLimit(Exception):
@@ -87,6 +97,7 @@ class CheckResult:
     max_points: int
     message: str = ""
     hidden: bool = False
+    judged: bool = True  # False: the check could not measure its property and was not charged
 
     @property
     def passed(self) -> bool:
@@ -117,6 +128,7 @@ class QuestionResult:
         so saying what went wrong on one gives nothing away)."""
         hidden = [c for c in self.checks if c.hidden]
         symptoms = list(dict.fromkeys(c.message for c in hidden if not c.passed and c.message))
+        judged = [c for c in hidden if c.judged]
         return {
             "question": self.question,
             "title": self.title,
@@ -131,12 +143,14 @@ class QuestionResult:
                     "points": c.points,
                     "max_points": c.max_points,
                     "message": c.message,
+                    "judged": c.judged,
                 }
                 for c in self.checks
                 if not c.hidden
             ],
             "hidden_checks": {
-                "passed": sum(c.passed for c in hidden),
+                "passed": sum(c.passed for c in judged),
+                "not_judged": len(hidden) - len(judged),
                 "total": len(hidden),
                 "points": sum(c.points for c in hidden),
                 "max_points": sum(c.max_points for c in hidden),
@@ -165,6 +179,10 @@ def feedback(result: dict, *, hidden: bool = True) -> str:
         lines.append(f"  {result['note']}")
     for c in result["checks"]:
         passed = c["points"] == c["max_points"]
+        if not c.get("judged", True):  # not charged: another check says what it waited for
+            lines.append(f"  [ -- ] {c['name']} ({c['points']}/{c['max_points']})")
+            lines.append(f"         {c['message']}")
+            continue
         lines.append(
             f"  [{'PASS' if passed else 'FAIL'}] {c['name']} ({c['points']}/{c['max_points']})"
         )
@@ -172,10 +190,13 @@ def feedback(result: dict, *, hidden: bool = True) -> str:
             lines.append(f"         {c['message']}")
     checks = result["hidden_checks"]
     if checks["total"] and hidden:
+        waiting = checks.get("not_judged", 0)
+        judged = checks["total"] - waiting
+        ok = checks["passed"] == judged
         lines.append(
-            f"  [{'PASS' if checks['passed'] == checks['total'] else 'FAIL'}] hidden checks: "
-            f"{checks['passed']} of {checks['total']} passed "
-            f"({checks['points']}/{checks['max_points']})"
+            f"  [{'PASS' if ok else 'FAIL'}] hidden checks: {checks['passed']} of "
+            f"{checks['total']} passed" + (f", {waiting} not judged" if waiting else "")
+            + f" ({checks['points']}/{checks['max_points']})"
         )
         lines += [f"         {line}" for line in hidden_symptoms(checks)]
     if hidden or points < best:  # a hint a hidden check alone set off waits for publishing
@@ -222,6 +243,8 @@ def time_limit(seconds: float | None) -> Iterator[None]:
 
 
 _memo: contextvars.ContextVar[dict | None] = contextvars.ContextVar("memo", default=None)
+# The verdicts of the checks run so far in this question run: {check's run function: passed}.
+_verdicts: contextvars.ContextVar[dict | None] = contextvars.ContextVar("verdicts", default=None)
 _seed: contextvars.ContextVar[int] = contextvars.ContextVar("seed", default=0)
 
 
@@ -234,6 +257,29 @@ def memo(key: tuple, compute: Callable[[], Any]) -> Any:
     if key not in store:
         store[key] = compute()
     return store[key]
+
+
+def passed(check_run: Callable) -> bool:
+    """Whether the check whose ``run`` is ``check_run`` passed earlier in this question run
+    (True outside a run, or when it has not run: nothing says it failed). A check that
+    depends on another's property asks this and raises :class:`NotJudged` when it failed."""
+    verdicts = _verdicts.get()
+    return True if verdicts is None else verdicts.get(check_run, True)
+
+
+def found_right(*checks: Callable | bool) -> tuple[bool, ...]:
+    """For a hidden check: which of these visible checks (their ``run``, or a verdict already
+    combined from several) passed, the properties it judges again on fresh inputs (one that
+    failed is not charged twice). When none passed there is nothing right to hold on to, and
+    it judges them all."""
+    verdicts = tuple(c if isinstance(c, bool) else passed(c) for c in checks)
+    return verdicts if any(verdicts) else (True,) * len(checks)
+
+
+def needs(check_run: Callable, what: str) -> None:
+    """Raise :class:`NotJudged` ("not judged: it needs WHAT") unless ``check_run`` passed."""
+    if not passed(check_run):
+        raise NotJudged(f"not judged: it needs {what}")
 
 
 def run_seed() -> int:
@@ -286,13 +332,14 @@ def run_question(
     if not isinstance(answer, Answer):
         answer = local(answer, question.name, question.exercise)
     answer = answer.with_helpers(question.helpers, question.allowed)
-    memo_token, seed_token = _memo.set({}), _seed.set(seed)
+    memo_token, seed_token, verdicts_token = _memo.set({}), _seed.set(seed), _verdicts.set({})
     try:
         with jax.debug_key_reuse(False):
             return _run_question(question, answer, seconds_per_check)
     finally:
         _memo.reset(memo_token)
         _seed.reset(seed_token)
+        _verdicts.reset(verdicts_token)
 
 
 def _missing_note(question: Question, answer: Any) -> str:
@@ -309,6 +356,7 @@ def _not_run(question: Question, note: str, message: str = "not run") -> Questio
 def _run_question(question: Question, answer: Answer, seconds_per_check: float | None):
     results = []
     timed_out = False
+    verdicts = _verdicts.get()
     for check in question.checks:
         if timed_out:  # a function that hung once is not waited for again
             message = "not run: the function did not return in an earlier check"
@@ -325,6 +373,10 @@ def _run_question(question: Question, answer: Answer, seconds_per_check: float |
                 "The exercise is to write that step yourself."
             )
             return _not_run(question, short(note), "not scored: the library's answer was used")
+        except NotJudged as err:
+            results.append(
+                CheckResult(check.name, 0, check.points, short(str(err)), check.hidden, False)
+            )
         except Exception as err:  # noqa: BLE001 - any failure of student code is a failed check
             timed_out = isinstance(err, (TimeLimit, TimedOut))
             results.append(
@@ -332,6 +384,9 @@ def _run_question(question: Question, answer: Answer, seconds_per_check: float |
             )
         else:
             results.append(CheckResult(check.name, check.points, check.points, "", check.hidden))
+        verdicts[check.run] = results[-1].judged and results[-1].passed
+    unwritten = all(r.message.startswith(("not implemented", "not judged")) for r in results)
+    results = _settle_not_judged(results)
 
     hints, names = [], []
     if any(not r.passed for r in results) and not timed_out:
@@ -345,7 +400,7 @@ def _run_question(question: Question, answer: Answer, seconds_per_check: float |
                 hints.append(mistake.hint)
                 names.append(mistake.name)
     note = ""
-    if all(r.message.startswith("not implemented") for r in results):
+    if unwritten:
         note = f"{question.name} is not written yet: replace `raise NotImplementedError()`"
     elif question.helpers and not timed_out:
         note = _own_helpers_note(question, answer, results, seconds_per_check)
@@ -353,6 +408,21 @@ def _run_question(question: Question, answer: Answer, seconds_per_check: float |
         question.exercise, question.name, question.title, tuple(results), tuple(hints),
         tuple(names), note,
     )  # fmt: skip
+
+
+def _settle_not_judged(results: list[CheckResult]) -> list[CheckResult]:
+    """A check that could not judge keeps its points when another check failed (that one says
+    what is broken) and the function did pass some check (one that fails or raises everywhere
+    earns nothing it was not judged on); otherwise it is charged like any failure."""
+    if not any(not r.judged for r in results):
+        return results
+    judged = [r for r in results if r.judged]
+    keep = any(not r.passed for r in judged) and any(r.passed for r in judged)
+    return [
+        r if r.judged else dataclasses.replace(r, points=r.max_points) if keep
+        else dataclasses.replace(r, judged=True)
+        for r in results
+    ]  # fmt: skip
 
 
 def _own_helpers_note(question: Question, answer: Answer, results, seconds: float | None) -> str:
@@ -367,6 +437,8 @@ def _own_helpers_note(question: Question, answer: Answer, results, seconds: floa
         try:
             with time_limit(seconds):
                 check.run(own)
+        except NotJudged:
+            continue  # what it needs broke: the check that broke says so first
         except (Missing, DelegatedAnswer, TimeLimit, TimedOut):
             return ""  # the helper's own question says so
         except Exception as err:  # noqa: BLE001 - the student's helper failed this check

@@ -1,12 +1,29 @@
-"""Exercise 1: the camera basis ``camera_basis(lookfrom, lookat, vup) -> (u, v, w)``."""
+"""Exercise 1: the camera basis ``camera_basis(lookfrom, lookat, vup) -> (u, v, w)``.
+
+One check per property: each vector's direction, their lengths, and how the frame follows a
+``vup`` that is not perpendicular to the view. A slip that turns one vector fails that vector's
+check and no other (a swapped cross product that turns ``u`` also turns ``v``, made from it: two
+checks). The hidden checks judge, on fresh cameras, the properties the visible checks found
+right, so a function that was right only for the shown cameras is caught there.
+"""
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Check, Failure, Mistake, Question, run_seed
-from .probe import attempt, close, differ_vector, fmt, parts, same_direction, unit_vector, vec
+from .core import Check, Failure, Mistake, Question, found_right, run_seed
+from .probe import (
+    angle_between,
+    attempt,
+    close,
+    differ_direction,
+    fmt,
+    parts,
+    same_direction,
+    unit_vector,
+    vec,
+)
 
 EXERCISE = "01-camera-basis"
 
@@ -35,11 +52,12 @@ def reference(lookfrom, lookat, vup):
     return u, np.cross(w, u), w
 
 
-def answer(fn, case):
-    """The student's ``(u, v, w)`` for ``case`` as float64 arrays (a Failure when malformed)."""
+def answer(fn, case, which: str = "uvw"):
+    """The student's ``{name: vector}`` for ``case`` as float64 arrays, checked (a Failure when
+    malformed) only for the vectors ``which`` names: a NaN in ``u`` is ``u``'s check's business."""
     result = fn(*(jnp.asarray(a, dtype=float) for a in case))
-    u, v, w = parts(result, 3, "u, v, w")
-    return tuple(vec(a, f"{name} {_where(case)}") for a, name in zip((u, v, w), "uvw"))
+    got = dict(zip("uvw", parts(result, 3, "u, v, w")))
+    return {name: vec(got[name], f"{name} {_where(case)}") for name in which}
 
 
 MEANING = {
@@ -53,12 +71,21 @@ def _where(case) -> str:
     return f"for lookfrom={fmt(case[0])}, lookat={fmt(case[1])}, vup={fmt(case[2])}"
 
 
-def _expect(fn, case, which: str, rtol=1e-4):
-    got = dict(zip("uvw", answer(fn, case)))
-    want = dict(zip("uvw", reference(*case)))
+def _expect_direction(fn, case, which: str, tolerance: float = 1e-4):
+    """Each vector of ``which`` points the way it should, within ``tolerance`` radians (its
+    length is another check's business)."""
+    got, want = answer(fn, case, which), dict(zip("uvw", reference(*case)))
     for name in which:
-        if not close(got[name], want[name], rtol):
-            raise Failure(differ_vector(got[name], want[name], name, MEANING[name], _where(case)))
+        if angle_between(got[name], want[name]) > tolerance:
+            raise Failure(differ_direction(got[name], want[name], name, MEANING[name], _where(case)))
+
+
+def _expect_unit(fn, case, which: str = "uvw"):
+    got = answer(fn, case, which)
+    for name in which:
+        length = float(np.linalg.norm(got[name]))
+        if not close(length, 1.0):
+            raise Failure(f"{name} {_where(case)} is {fmt(length)} long, not a unit vector")
 
 
 def check_shapes(fn):
@@ -67,51 +94,52 @@ def check_shapes(fn):
 
 def check_w(fn):
     for case in (DEFAULT, BOOK):
-        _expect(fn, case, "w")
+        _expect_direction(fn, case, "w")
 
 
 def check_u(fn):
-    _expect(fn, BOOK, "u")
+    _expect_direction(fn, BOOK, "u")
 
 
 def check_v(fn):
-    _expect(fn, BOOK, "v")
+    _expect_direction(fn, BOOK, "v")
 
 
-def check_right_handed(fn):
-    u, v, w = answer(fn, TILTED_VUP)
-    frame = {"u": u, "v": v, "w": w}
-    for name, a in frame.items():
-        if not close(np.linalg.norm(a), 1.0):
-            raise Failure(f"{name} is {fmt(np.linalg.norm(a))} long {_where(TILTED_VUP)}")
-    for a, b in ("uv", "uw", "vw"):
-        cos = float(frame[a] @ frame[b])
-        if abs(cos) > 1e-4:
-            angle = np.degrees(np.arccos(np.clip(cos, -1, 1)))
-            raise Failure(
-                f"{a} and {b} are {angle:.1f} degrees apart, not perpendicular, {_where(TILTED_VUP)}"
-            )
-    if not close(np.cross(u, v), w):
-        raise Failure(
-            f"u, v, w form a left-handed frame (the mirror image of a right-handed one) "
-            f"{_where(TILTED_VUP)}: the picture would come out mirrored"
-        )
+def check_unit(fn):
+    for case in (BOOK, TILTED_VUP):
+        _expect_unit(fn, case)
 
 
 def check_tilted_vup(fn):
-    _expect(fn, TILTED_VUP, "uvw")
+    """The directions found right for the book's camera, for a tilted vup (a wrong one has its
+    own check)."""
+    right = "".join(n for n, ok in zip("uvw", found_right(check_u, check_v, check_w)) if ok)
+    _expect_direction(fn, TILTED_VUP, right)
+
+
+def _generalises(fn, cases, rtol: float = 1e-4):
+    """The properties the visible checks found right hold on ``cases`` too."""
+    *directions, unit = found_right(check_u, check_v, check_w, check_unit)
+    right = "".join(name for name, ok in zip("uvw", directions) if ok)
+    for case in cases:
+        _expect_direction(fn, case, right, tolerance=rtol)
+        if unit:
+            got = answer(fn, case)
+            for name, a in got.items():
+                if not close(np.linalg.norm(a), 1.0, rtol):
+                    raise Failure(f"{name} {_where(case)} is {fmt(np.linalg.norm(a))} long, "
+                                  "not a unit vector")  # fmt: skip
 
 
 def check_random(fn):
-    for case in _random_cases(seed=run_seed()):
-        _expect(fn, case, "uvw")
+    _generalises(fn, _random_cases(seed=run_seed()))
 
 
 def check_far(fn):
     rng = np.random.default_rng([1, run_seed()])
     shift = rng.uniform(-3000, 3000, 3)
     far = tuple(tuple(float(x) for x in np.asarray(a) + shift) for a in FAR[:2]) + (FAR[2],)
-    _expect(fn, far, "uvw", rtol=1e-3)
+    _generalises(fn, [far], rtol=1e-3)
 
 
 # --- the mistakes the hints name ---------------------------------------------------------------
@@ -119,7 +147,7 @@ def check_far(fn):
 
 def _components(fn, case):
     got = attempt(answer, fn, case)
-    return None if got is None else (got, reference(*case))
+    return None if got is None else (tuple(got.values()), reference(*case))
 
 
 def w_not_normalised(fn):
@@ -177,11 +205,11 @@ QUESTIONS = (
         "The camera basis u, v, w",
         (
             Check("returns three 3-vectors (u, v, w)", 1, check_shapes),
-            Check("w is a unit vector pointing from lookat back to lookfrom", 2, check_w),
-            Check("u is a unit vector pointing to the right of the image", 2, check_u),
-            Check("v is a unit vector pointing up the image", 2, check_v),
-            Check("u, v, w are orthonormal and right-handed", 1, check_right_handed),
-            Check("vup need not be perpendicular to the view direction", 1, check_tilted_vup),
+            Check("w points from lookat back to lookfrom", 2, check_w),
+            Check("u points to the right of the picture", 2, check_u),
+            Check("v points up the picture", 2, check_v),
+            Check("u, v and w are each one unit long", 1, check_unit),
+            Check("the frame follows a vup not perpendicular to the view", 1, check_tilted_vup),
             Check("20 random cameras", 2, check_random, hidden=True),
             Check("a camera far from the origin", 1, check_far, hidden=True),
         ),

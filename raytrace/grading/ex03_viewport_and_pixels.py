@@ -5,9 +5,19 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Check, Failure, Mistake, Question, run_seed
+from .core import Check, Failure, Mistake, Question, found_right, run_seed
 from .ex01_camera_basis import reference as basis
-from .probe import attempt, close, expect_vector, num, parts, vec
+from .probe import (
+    angle_between,
+    attempt,
+    close,
+    differ_direction,
+    expect_vector,
+    num,
+    parts,
+    units,
+    vec,
+)
 
 EXERCISE = "03-viewport-and-pixels"
 
@@ -45,26 +55,50 @@ ALONG_U, DOWN_V = "the camera's right (u)", "the way down the picture (against v
 BOOK_SIZE = "for a viewport 3.2 wide and 1.8 high"
 
 
+def _direction(got, want, name, meaning, where):
+    if angle_between(got, want) > 1e-4:
+        raise Failure(differ_direction(got, want, name, meaning, where))
+
+
+def _length(got, want, name, what, where):
+    length, size = float(np.linalg.norm(got)), float(np.linalg.norm(want))
+    if not close(length, size):
+        raise Failure(f"viewport_{name} {where} is {num(length)} long; it spans the viewport's "
+                      f"{what}")  # fmt: skip
+
+
 def check_viewport_u(fn):
     got = _vectors(fn, BOOK_U, BOOK_V, 3.2, 1.8)[0]
-    expect_vector(got, 3.2 * BOOK_U, "viewport_u", ALONG_U, BOOK_SIZE)
+    _direction(got, BOOK_U, "viewport_u", ALONG_U, BOOK_SIZE)
 
 
 def check_viewport_v(fn):
     got = _vectors(fn, BOOK_U, BOOK_V, 3.2, 1.8)[1]
-    expect_vector(got, -1.8 * BOOK_V, "viewport_v", DOWN_V, BOOK_SIZE)
+    _direction(got, -BOOK_V, "viewport_v", DOWN_V, BOOK_SIZE)
+
+
+def check_vector_lengths(fn):
+    got = _vectors(fn, BOOK_U, BOOK_V, 3.2, 1.8)
+    _length(got[0], 3.2 * BOOK_U, "u", "width", BOOK_SIZE)
+    _length(got[1], 1.8 * BOOK_V, "v", "height", BOOK_SIZE)
 
 
 def check_vectors_random(fn):
+    """On fresh cameras, the properties the visible checks found right."""
+    u_ok, v_ok, sized = found_right(check_viewport_u, check_viewport_v, check_vector_lengths)
     rng = np.random.default_rng([31, run_seed()])
     for _ in range(10):
         u, v, _w = basis(rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
         width, height = (float(x) for x in rng.uniform(0.1, 10, 2))
         got = _vectors(fn, u, v, width, height)
-        for g, want, name, meaning in zip(
-            got, reference_vectors(u, v, width, height), "uv", (ALONG_U, DOWN_V)
-        ):
-            expect_vector(g, want, f"viewport_{name}", meaning, "for another camera")
+        where = f"for a viewport {num(width)} wide and {num(height)} high"
+        if u_ok:
+            _direction(got[0], u, "viewport_u", ALONG_U, f"{where} and another camera")
+        if v_ok:
+            _direction(got[1], -v, "viewport_v", DOWN_V, f"{where} and another camera")
+        if sized:
+            _length(got[0], width * u, "u", "width", where)
+            _length(got[1], height * v, "v", "height", where)
 
 
 def _vectors_are(fn, want_u, want_v):
@@ -130,31 +164,47 @@ def misplaced(got, want, w, du, dv) -> str:
     return " and ".join(words) or "a tiny amount"
 
 
+def _expect_distance(got, center, w, focus_dist, where: str = "") -> None:
+    """The pixel grid lies in the plane ``focus_dist`` in front of the camera (along -w)."""
+    ahead = float((np.asarray(got[0]) - center) @ -np.asarray(w))
+    if not close(ahead, focus_dist):
+        side = (f"{units(ahead)} in front of the camera" if ahead > 0
+                else f"{units(-ahead)} behind the camera" if ahead < 0
+                else "level with the camera")  # fmt: skip
+        at = f" {where}" if where else ""
+        raise Failure(f"the pixel grid{at} lies {side} (along -w), where focus_dist is "
+                      f"{num(focus_dist)}")  # fmt: skip
+
+
+def _expect_corner(got, center, w, viewport, true_steps, where: str = "") -> None:
+    """Within the viewport's plane, pixel00_loc is half of the function's own pixel steps in from
+    the upper-left corner (where the plane is, and how long the steps are, are other checks')."""
+    w = np.asarray(w, np.float64)
+    p00, du, dv = (np.asarray(a, np.float64) for a in got)
+
+    def flat(x):  # the part within the viewport's plane
+        return x - (x @ w) * w
+
+    want = flat(-viewport[0] / 2 - viewport[1] / 2 + 0.5 * (du + dv))
+    have = flat(p00 - center)
+    if not close(have, want, atol=1e-4 * max(1.0, float(np.linalg.norm(viewport[0])))):
+        at = f"{where}, " if where else ""
+        raise Failure(f"{at}pixel00_loc is off the centre of the top-left pixel by "
+                      f"{misplaced(have, want, w, *true_steps)}")  # fmt: skip
+
+
+def check_distance(fn):
+    _expect_distance(_grid(fn), CENTER, BOOK_W, FOCUS)
+
+
 def check_pixel00(fn):
-    want = reference_grid(CENTER, BOOK_W, FOCUS, *VIEWPORT, *SIZE)[0]
-    got = _grid(fn)[0]
-    if not close(got, want):
-        du, dv = VIEWPORT[0] / SIZE[0], VIEWPORT[1] / SIZE[1]
-        raise Failure(
-            f"pixel00_loc is off the centre of the top-left pixel by "
-            f"{misplaced(got, want, BOOK_W, du, dv)}"
-        )
-
-
-def check_middle_pixel(fn):
-    size = (15, 9)  # odd sizes: one pixel sits exactly in the middle
-    vp = reference_vectors(BOOK_U, BOOK_V, 3.0, 1.8)
-    p, du, dv = _grid(fn, viewport=vp, size=size)
-    middle = p + (size[0] - 1) / 2 * du + (size[1] - 1) / 2 * dv
-    want = CENTER - FOCUS * BOOK_W
-    if not close(middle, want):
-        raise Failure(
-            "the middle pixel of a 15 x 9 image is off the point focus_dist straight ahead of "
-            f"the camera by {misplaced(middle, want, BOOK_W, vp[0] / size[0], vp[1] / size[1])}"
-        )
+    _expect_corner(_grid(fn), CENTER, BOOK_W, VIEWPORT, (VIEWPORT[0] / 16, VIEWPORT[1] / 9))
 
 
 def check_grid_random(fn):
+    """On fresh cameras, the properties the visible checks found right."""
+    du_ok, dv_ok, ahead, corner = found_right(check_delta_u, check_delta_v, check_distance,
+                                              check_pixel00)  # fmt: skip
     rng = np.random.default_rng([32, run_seed()])
     for _ in range(10):
         center = rng.uniform(-10, 10, 3)
@@ -164,13 +214,15 @@ def check_grid_random(fn):
         size = (int(rng.integers(1, 500)), int(rng.integers(1, 500)))
         got = _grid(fn, center, w, focus, vp, size)
         want = reference_grid(center, w, focus, *vp, *size)
-        if not close(got[0], want[0]):
-            raise Failure(
-                "for another camera, pixel00_loc is off the centre of the top-left pixel by "
-                f"{misplaced(got[0], want[0], w, want[1], want[2])}"
-            )
-        expect_vector(got[1], want[1], "pixel_delta_u", "viewport_u", "for another camera")
-        expect_vector(got[2], want[2], "pixel_delta_v", "viewport_v", "for another camera")
+        where = f"for another camera and a {size[0]} x {size[1]} image"
+        if du_ok:
+            expect_vector(got[1], want[1], "pixel_delta_u", "viewport_u", where)
+        if dv_ok:
+            expect_vector(got[2], want[2], "pixel_delta_v", "viewport_v", where)
+        if ahead:
+            _expect_distance(got, center, w, focus, where)
+        if corner:
+            _expect_corner(got, center, w, vp, want[1:], where)
 
 
 def _grid_variant(fn, pixel00):
@@ -212,8 +264,9 @@ QUESTIONS = (
         "The viewport's edge vectors",
         (
             Check("returns two 3-vectors (viewport_u, viewport_v)", 1, check_vectors_shape),
-            Check("viewport_u runs along u, viewport_width long", 1, check_viewport_u),
-            Check("viewport_v runs down the image, viewport_height long", 2, check_viewport_v),
+            Check("viewport_u runs along u, left to right", 1, check_viewport_u),
+            Check("viewport_v runs down the picture", 1, check_viewport_v),
+            Check("they are the viewport's width and height long", 1, check_vector_lengths),
             Check("10 random cameras", 1, check_vectors_random, hidden=True),
         ),
         (
@@ -240,8 +293,8 @@ QUESTIONS = (
             Check("returns three 3-vectors (pixel00_loc, deltas)", 1, check_grid_shape),
             Check("pixel_delta_u is one pixel's step across", 1, check_delta_u),
             Check("pixel_delta_v is one pixel's step down", 1, check_delta_v),
+            Check("the pixel grid lies focus_dist in front of the camera", 1, check_distance),
             Check("pixel00_loc is the centre of the top-left pixel", 2, check_pixel00),
-            Check("the middle pixel is focus_dist straight ahead", 1, check_middle_pixel),
             Check("10 random cameras", 2, check_grid_random, hidden=True),
         ),
         (

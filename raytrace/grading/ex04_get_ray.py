@@ -10,21 +10,24 @@ import numpy as np
 
 from .. import camera as rtcamera
 from .answer import StudentError
-from .core import Check, Failure, Mistake, Question, memo, run_seed
-from .probe import attempt, close, fmt, num, vec
+from .core import Check, Failure, Mistake, NotJudged, Question, found_right, memo, needs, run_seed
+from .probe import attempt, close, fmt, num, units, vec
 from .rayprobe import (
     ACROSS,
     DOWN,
     SAMPLES,
+    correlation_symptom,
     expect_deterministic,
     first_repeat,
+    flat_symptom,
     inside_pixel,
-    many_rays,
     mean_tolerance,
     offsets,
     over_keys,
     probe_keys,
     ray_parts,
+    rays_through,
+    spread_symptom,
     uniform_symptom,
 )
 
@@ -55,7 +58,11 @@ def _squares(fn, count=SAMPLES, seed=41):
 
 
 def _draw_squares(fn, count, seed):
-    drawn = over_keys(fn, probe_keys(count, seed))
+    """The offsets of ``count`` keys, ``[count, 2]``. More than two numbers per key are judged by
+    their first two (the shape check says so, once)."""
+    drawn = np.asarray(over_keys(fn, probe_keys(count, seed)), np.float64)
+    if drawn.ndim == 2 and drawn.shape[1] > 2:
+        drawn = drawn[:, :2]
     return vec(drawn, "sample_square(key)", size=2)
 
 
@@ -74,25 +81,34 @@ def check_square_keys(fn):
 OFFSETS = (("the first offset (across)", ACROSS), ("the second offset (down)", DOWN))
 
 
-def check_square_range(fn):
+def _varying_squares(fn):
+    """The offsets of many keys; not judged when they never vary (the keys' check says why)."""
     s = _squares(fn)
+    if np.all(np.ptp(s, axis=0) < 1e-9):
+        needs(check_square_keys, "offsets that change from key to key")
+    return s
+
+
+def check_square_range(fn):
+    """Where the offsets lie: in the pixel's square, centred on it (their spread is next)."""
+    s = _varying_squares(fn)
     for axis, (what, ends) in enumerate(OFFSETS):
         symptom = uniform_symptom(s[:, axis], -0.5, 0.5, what, ends)
-        if symptom and "tenth" not in symptom:  # the range and the centre; the spread is next
+        if symptom and "tenth" not in symptom and "nothing varies" not in symptom:
             raise Failure(symptom)
 
 
 def check_square_uniform(fn):
-    s = _squares(fn)
+    """How the offsets spread over the range they cover: evenly, each independent of the other
+    (where that range lies is the check above's)."""
+    s = _varying_squares(fn)
     for axis, (what, ends) in enumerate(OFFSETS):
-        symptom = uniform_symptom(s[:, axis], -0.5, 0.5, what, ends)
+        symptom = flat_symptom(s[:, axis], what, ends)
         if symptom:
             raise Failure(symptom)
-    r = float(np.corrcoef(s[:, 0], s[:, 1])[0, 1])
-    if abs(r) > mean_tolerance(1.0, len(s)):
-        raise Failure(
-            f"the two offsets move together (correlation {r:.2f}; independent draws have about 0)"
-        )
+    symptom = correlation_symptom(s[:, 0], s[:, 1], "the two offsets")
+    if symptom:
+        raise Failure(symptom)
 
 
 def _square_stats(fn):
@@ -136,49 +152,91 @@ def check_ray_shape(fn):
     _one(fn, probe_camera(), jax.random.key(3), 2, 1)
 
 
+def _expect_origin(origin, camera, where: str = ""):
+    if not close(origin, np.broadcast_to(np.asarray(camera.center, np.float64), origin.shape)):
+        gap = np.max(np.linalg.norm(origin - np.asarray(camera.center, np.float64), axis=-1))
+        at = f" {where}" if where else ""
+        raise Failure(f"the rays{at} start up to {units(gap)} away from the camera centre")
+
+
 def check_ray_origin(fn):
     camera = probe_camera()
     origin, _ = _one(fn, camera, jax.random.key(4), 2, 1)
-    if not close(origin, camera.center):
-        gap = np.linalg.norm(origin - np.asarray(camera.center, np.float64))
-        raise Failure(f"the ray starts {num(gap)} units away from the camera centre")
+    _expect_origin(origin, camera)
 
 
-def _through_pixel(fn, camera, i, j, seed):
+PIXELS = ((2, 1), (7, 0), (0, 5), (3, 2))  # the probe camera's pixels the checks aim at
+SPREAD_PIXEL = (3, 2)
+
+
+def _aims(fn, camera, pixels, seed):
+    """Where the rays of each pixel cross the viewport, seen from the camera centre (where they
+    start is the origin check's business): ``{pixel: (dx, dy)}`` in pixels from its centre."""
+
     def compute():
-        origin, direction = many_rays(fn, camera, probe_keys(SAMPLES, seed), i, j)
-        return offsets(camera, origin, direction, i, j)
+        rays = rays_through(fn, camera, pixels, seed)
+        center = np.asarray(camera.center, np.float64)
+        return {p: offsets(camera, center, d, *p) for p, (_, d) in rays.items()}
 
-    return memo(("pixel", fn, camera.image_width, camera.image_height, i, j, seed), compute)
+    key = ("aims", fn, camera.image_width, camera.image_height, tuple(pixels), seed)
+    return memo(key, compute)
+
+
+def _centred_symptom(dx, dy, i, j, where: str = "") -> str | None:
+    """Whether the rays of pixel (i, j) go through it, centred on its centre, or what they do."""
+    at = f" {where}" if where else ""
+    if not np.all(np.isfinite(dx) & np.isfinite(dy)):
+        return (f"some rays for pixel (i={i}, j={j}){at} never reach the viewport (they point "
+                "away from it)")  # fmt: skip
+    n = len(dx)
+    mean = np.array([np.mean(dx), np.mean(dy)])
+    tolerance = max(0.02, float(mean_tolerance(max(np.std(dx), np.std(dy), UNIFORM_SD), n)))
+    if np.all(np.abs(mean) <= tolerance):
+        return None
+    at_pixel = fmt(np.round(mean + (i, j), 2))
+    return (f"rays for pixel (i={i}, j={j}){at} cross the viewport on average at pixel "
+            f"{at_pixel}, off that pixel's centre")  # fmt: skip
+
+
+def _spread_symptom(dx, dy, i, j, where: str = "") -> str | None:
+    """Whether the rays spread evenly over one pixel's width in each direction, wherever they
+    go (where that is, is the centring check's business), or what they do."""
+    at = f"rays for pixel (i={i}, j={j}){' ' + where if where else ''}"
+    for what, d, ends in (("the jitter across", dx, ACROSS), ("the jitter down", dy, DOWN)):
+        symptom = spread_symptom(d, 1.0, f"{what} (in pixels)", "a pixel", ends)
+        if symptom:
+            return f"{at}: {symptom}"
+    symptom = correlation_symptom(dx, dy, "the jitter across and the jitter down")
+    return f"{at}: {symptom}" if symptom else None
+
+
+def _spread(fn, camera, pixel, seed):
+    """The jitter of ``pixel``'s rays, or not judged when they do not reach near that pixel."""
+    dx, dy = _aims(fn, camera, PIXELS, seed)[pixel]
+    if not np.all(np.isfinite(dx) & np.isfinite(dy)) or np.hypot(np.mean(dx), np.mean(dy)) > 1.5:
+        raise NotJudged("not judged: it needs rays that reach the pixel they are made for")
+    return dx, dy
 
 
 def check_ray_pixel(fn):
-    camera = probe_camera()
-    for i, j in ((2, 1), (7, 0), (0, 5)):
-        dx, dy = _through_pixel(fn, camera, i, j, seed=5 + i)
-        if not inside_pixel(dx, dy):
-            if not np.all(np.isfinite(dx) & np.isfinite(dy)):
-                raise Failure(
-                    f"some rays for pixel (i={i}, j={j}) never reach the viewport (they point "
-                    "away from it)"
-                )
-            mean = fmt(np.round([np.mean(dx) + i, np.mean(dy) + j], 2))
-            raise Failure(
-                f"rays for pixel (i={i}, j={j}) cross the viewport outside that pixel: on "
-                f"average at pixel {mean}"
-            )
+    aims = _aims(fn, probe_camera(), PIXELS, 5)
+    for (i, j), (dx, dy) in aims.items():
+        symptom = _centred_symptom(dx, dy, i, j)
+        if symptom:
+            raise Failure(symptom)
 
 
 def check_ray_jitter(fn):
-    camera = probe_camera()
-    dx, dy = _through_pixel(fn, camera, 3, 2, seed=6)
-    for what, d, ends in (("the jitter across", dx, ACROSS), ("the jitter down", dy, DOWN)):
-        symptom = uniform_symptom(d, -0.5, 0.5, f"{what} (in pixels)", ends)
-        if symptom:
-            raise Failure(f"rays for pixel (i=3, j=2): {symptom}")
+    dx, dy = _spread(fn, probe_camera(), SPREAD_PIXEL, 5)
+    symptom = _spread_symptom(dx, dy, *SPREAD_PIXEL)
+    if symptom:
+        raise Failure(symptom)
 
 
 def check_ray_keys(fn):
+    dx, dy = _aims(fn, probe_camera(), PIXELS, 5)[SPREAD_PIXEL]
+    if np.ptp(dx) < 1e-9 and np.ptp(dy) < 1e-9:
+        needs(check_ray_jitter, "rays that vary at all")
     camera = probe_camera()
     expect_deterministic(
         lambda k: _one(fn, camera, k, 1, 1)[1], 7,
@@ -207,6 +265,9 @@ def check_ray_jit(fn):
 
 
 def check_ray_other_camera(fn):
+    """On a fresh camera and pixel, the properties the visible checks found right."""
+    candidates = (check_ray_origin, check_ray_pixel, check_ray_jitter)
+    judged = [c for c, ok in zip(candidates, found_right(*candidates)) if ok]
     rng = np.random.default_rng([70, run_seed()])
     width, height = (int(n) for n in rng.integers(3, 16, 2))
     i, j = int(rng.integers(width)), int(rng.integers(height))
@@ -214,17 +275,25 @@ def check_ray_other_camera(fn):
         image_width=width, image_height=height, lookfrom=tuple(rng.uniform(-5, 5, 3)),
         lookat=(0.0, 0.5, 0.0), vup=(0.2, 1.0, 0.1), vfov=float(rng.uniform(20, 120)),
     )  # fmt: skip
-    origin, direction = many_rays(fn, camera, probe_keys(SAMPLES, run_seed()), i, j)
-    dx, dy = offsets(camera, origin, direction, i, j)
-    if not (inside_pixel(dx, dy) and close(origin, np.broadcast_to(camera.center, origin.shape))):
-        raise Failure("wrong rays for another camera")
+    rays = rays_through(fn, camera, [(i, j)], run_seed())[(i, j)]
+    where = f"of another {width} x {height} camera"
+    if check_ray_origin in judged:
+        _expect_origin(rays[0], camera, where)
+    dx, dy = offsets(camera, np.asarray(camera.center, np.float64), rays[1], i, j)
+    for check, symptom in ((check_ray_pixel, _centred_symptom),
+                           (check_ray_jitter, _spread_symptom)):  # fmt: skip
+        if check in judged:
+            found = symptom(dx, dy, i, j, where)
+            if found:
+                raise Failure(found)
 
 
 def _mean_offset(fn):
-    got = attempt(_through_pixel, fn, probe_camera(), 3, 2, 6)
-    if got is None or not np.all(np.isfinite(got)):  # rays that never reach the viewport
+    got = attempt(_aims, fn, probe_camera(), PIXELS, 5)
+    if got is None or not np.all(np.isfinite(got[SPREAD_PIXEL])):  # rays that miss the viewport
         return None
-    return np.mean(got[0]), np.mean(got[1]), np.ptp(got[0])
+    dx, dy = got[SPREAD_PIXEL]
+    return np.mean(dx), np.mean(dy), np.ptp(dx)
 
 
 def ray_jitter_zero_one(fn):
@@ -292,9 +361,17 @@ def _image_rays(fn, camera, seed, spp):
 
 
 def _trace_image(fn, camera, seed, spp):
+    """``(dx, dy, transposed)``: each ray's offset from its own pixel's centre, ``[rows, columns,
+    samples]``. Rays laid out (columns, rows, ...) are read transposed: the layout is said once,
+    by the shape's check, and everything else is judged as if it were right."""
     ray = fn(camera, jax.random.key(seed), spp)
     origin, direction = ray_parts(ray, "camera_rays(...)")
     shape = (camera.image_height, camera.image_width, spp, 3)
+    transposed = direction.shape == (shape[1], shape[0], *shape[2:]) and shape[0] != shape[1]
+    if transposed:
+        direction = np.swapaxes(direction, 0, 1)
+        if origin.ndim == 4:
+            origin = np.swapaxes(origin, 0, 1)
     if direction.shape != shape:
         raise Failure(
             f"the rays should have shape {shape} (rows, columns, samples, 3); they have "
@@ -303,15 +380,22 @@ def _trace_image(fn, camera, seed, spp):
     origin = np.broadcast_to(origin, shape)
     j, i = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
     dx, dy = offsets(camera, origin, direction, i[..., None], j[..., None])
-    return dx, dy
+    return dx, dy, transposed
 
 
 def check_image_shape(fn):
-    _image_rays(fn, probe_camera(), 13, 4)
+    camera = probe_camera()
+    if _image_rays(fn, camera, 13, 4)[2]:
+        shape = (camera.image_height, camera.image_width, 4, 3)
+        raise Failure(
+            f"the rays should have shape {shape} (rows, columns, samples, 3); they come back as "
+            f"{(shape[1], shape[0], *shape[2:])}, columns first (the other checks read them "
+            "the right way round)"
+        )
 
 
 def check_image_pixels(fn):
-    dx, dy = _image_rays(fn, probe_camera(), 13, 4)
+    dx, dy, _ = _image_rays(fn, probe_camera(), 13, 4)
     if not inside_pixel(dx, dy):
         r, c, k = np.argwhere(~((np.abs(dx) <= 0.501) & (np.abs(dy) <= 0.501)))[0]
         x, y = dx[r, c, k] + c, dy[r, c, k] + r
@@ -351,7 +435,7 @@ def _repeat(dx, dy, within: bool):
 
 
 def check_image_samples_differ(fn):
-    dx, dy = _image_rays(fn, probe_camera(), 13, 4)
+    dx, dy, _ = _image_rays(fn, probe_camera(), 13, 4)
     pair = _repeat(dx, dy, within=True)
     if pair:
         (r, c, a), (_, _, b) = pair
@@ -361,7 +445,7 @@ def check_image_samples_differ(fn):
 
 
 def check_image_pixels_differ(fn):
-    dx, dy = _image_rays(fn, probe_camera(), 13, 4)
+    dx, dy, _ = _image_rays(fn, probe_camera(), 13, 4)
     pair = _repeat(dx, dy, within=False)
     if pair:
         (ra, ca, _), (rb, cb, _) = pair
@@ -379,10 +463,18 @@ def check_image_keys(fn):
 
 
 def check_image_uniform(fn):
+    """The jitter over larger images is even: judged only where every ray has its own jitter
+    and stays in its pixel (the visible checks say when not)."""
+    for check, what in ((check_image_pixels, "every ray inside its own pixel"),
+                        (check_image_samples_differ, "a key of its own for every sample"),
+                        (check_image_pixels_differ, "keys of their own for every pixel")):  # fmt: skip
+        needs(check, what)
     # Three images of the probe's size (the same shapes: nothing new to compile), 576 rays.
     seeds = np.random.default_rng([71, run_seed()]).integers(2**31, size=3)
     images = [_image_rays(fn, probe_camera(), int(seed), 4) for seed in seeds]
     dx, dy = (np.concatenate([image[k].ravel() for image in images]) for k in (0, 1))
+    if first_repeat(np.stack([dx, dy], -1)) is not None:
+        raise Failure("on a larger image two rays have the same jitter: do they share a key?")
     for what, d, ends in (("the jitter across", dx, ACROSS), ("the jitter down", dy, DOWN)):
         symptom = uniform_symptom(d, -0.5, 0.5, what, ends)
         if symptom:
@@ -395,12 +487,12 @@ def _image_offsets(fn):
 
 def key_per_sample_reused(fn):
     got = _image_offsets(fn)
-    return got is not None and _samples_repeat(*got)
+    return got is not None and _samples_repeat(*got[:2])
 
 
 def key_per_pixel_reused(fn):
     got = _image_offsets(fn)
-    return got is not None and _pixels_repeat(*got) and not _samples_repeat(*got)
+    return got is not None and _pixels_repeat(*got[:2]) and not _samples_repeat(*got[:2])
 
 
 def image_axes(fn):
@@ -420,9 +512,10 @@ QUESTIONS = (
         "Jitter from an explicit key",
         (
             Check("returns two numbers", 1, check_square_shape),
-            Check("the same key gives the same offsets, another key others", 1, check_square_keys),
-            Check("offsets lie in [-0.5, 0.5) and average 0", 2, check_square_range),
-            Check("offsets are uniform and independent", 1, check_square_uniform),
+            Check("the same key gives the same offsets, another key others", 2, check_square_keys),
+            Check("offsets lie in [-0.5, 0.5) and average 0", 1, check_square_range),
+            Check("offsets spread evenly, each independent of the other", 1,
+                  check_square_uniform),
         ),
         (
             Mistake(
@@ -460,8 +553,8 @@ QUESTIONS = (
         (
             Check("returns a ray (origin, direction)", 1, check_ray_shape),
             Check("the ray starts at the camera centre", 1, check_ray_origin),
-            Check("rays for pixel (i, j) cross the viewport inside that pixel", 2, check_ray_pixel),
-            Check("rays spread uniformly over the pixel, centred on it", 2, check_ray_jitter),
+            Check("rays for pixel (i, j) aim at that pixel's centre", 2, check_ray_pixel),
+            Check("rays spread evenly over one pixel's square", 2, check_ray_jitter),
             Check("the same key gives the same ray, another key another", 1, check_ray_keys),
             Check("works under jax.jit, as without it (traced i and j)", 1, check_ray_jit),
             Check("another camera and pixel", 1, check_ray_other_camera, hidden=True),

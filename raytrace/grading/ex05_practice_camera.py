@@ -132,15 +132,39 @@ def check_glass_centred(fn):
         )
 
 
-def check_frame(ball):
-    def run(fn):
-        _in_image(fn, ball)
+def _boxes(fn) -> dict:
+    """Each ball's picture ``(x0, x1, y0, y1)``; a Failure names a ball behind the camera."""
+    s = settings(fn)
+    boxes = {ball: extent(s, ball) for ball in BALLS}
+    behind = [ball for ball, box in boxes.items() if box is None]
+    if behind:
+        names = " and ".join(f"the {ball} ball" for ball in behind)
+        raise Failure(f"{names} {'is' if len(behind) == 1 else 'are'} (partly) behind the camera")
+    return boxes
 
-    return run
+
+def check_frame_in_front(fn):
+    _boxes(fn)
+
+
+def check_frame_inside(fn):
+    """No ball cut off by an edge (however large they are: that is the next check's)."""
+    boxes = _boxes(fn)
+    cut = [ball for ball, (x0, x1, y0, y1) in boxes.items()
+           if x0 < 0 or y0 < 0 or x1 > IMAGE_WIDTH or y1 > IMAGE_HEIGHT]  # fmt: skip
+    if cut:
+        x0, x1, y0, y1 = boxes[cut[0]]
+        names = ", ".join(f"the {ball} ball" for ball in cut)
+        raise Failure(
+            f"cut off by an edge: {names} (the {cut[0]} ball spans x {x0:.0f}..{x1:.0f}, "
+            f"y {y0:.0f}..{y1:.0f}; the image is 0..{IMAGE_WIDTH} by 0..{IMAGE_HEIGHT})"
+        )
 
 
 def check_frame_filled(fn):
-    boxes = [_in_image(fn, ball) for ball in BALLS]
+    """How much of the picture the three balls take up (cut off or not: that is the check
+    above's)."""
+    boxes = list(_boxes(fn).values())
     width = max(b[1] for b in boxes) - min(b[0] for b in boxes)
     height = max(b[3] for b in boxes) - min(b[2] for b in boxes)
     if width < IMAGE_WIDTH / 2 and height < IMAGE_HEIGHT / 2:
@@ -280,9 +304,8 @@ QUESTIONS = (
         "Practice: all three balls in the picture",
         (
             _valid(),
-            Check("the blue ball is entirely inside the image", 1, check_frame("blue")),
-            Check("the glass ball is entirely inside the image", 1, check_frame("glass")),
-            Check("the metal ball is entirely inside the image", 1, check_frame("metal")),
+            Check("all three balls are in front of the camera", 1, check_frame_in_front),
+            Check("no ball is cut off by an edge of the picture", 2, check_frame_inside),
             Check("together they fill at least half the width or height", 1, check_frame_filled),
         ),
         (RADIANS,),

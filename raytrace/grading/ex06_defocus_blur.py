@@ -8,10 +8,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Check, Failure, Mistake, Question, memo, run_seed
+from .core import Check, Failure, Mistake, NotJudged, Question, found_right, memo, passed, run_seed
 from .ex01_camera_basis import reference as basis
 from .ex04_get_ray import probe_camera
-from .probe import attempt, close, differ_number, expect_vector, fmt, num, parts, vec
+from .probe import angle_between, attempt, close, differ_number, fmt, num, parts, units, vec
 from .rayprobe import (
     ACROSS,
     DOWN,
@@ -58,28 +58,47 @@ def check_disk_radius(fn):
             raise Failure(differ_number(np.linalg.norm(d), want, f"the length of {name}", LENS))
 
 
+def _expect_axes(got, u, v, where):
+    """The disk vectors lie along the lines of u and v (either way along them: a disk spanned by
+    -u is the same disk, and a radius of the wrong sign is the radius check's business)."""
+    for name, d, axis in (("defocus_disk_u", got[0], u), ("defocus_disk_v", got[1], v)):
+        if float(np.linalg.norm(d)) == 0:
+            continue  # a disk of radius 0 has no direction to judge (the radius check's)
+        turn = angle_between(d, axis)
+        if min(turn, np.pi - turn) > 1e-4:
+            raise Failure(f"{name} {where} is {num(round(np.degrees(min(turn, np.pi - turn)), 1))} "
+                          f"degrees away from the line of {name[-1]}")  # fmt: skip
+
+
 def check_disk_axes(fn):
-    a, b = _disk(fn)
-    want_a, want_b = reference_disk(U, V, 3.4, 10.0)
-    expect_vector(a, want_a, "defocus_disk_u", "u", LENS)
-    expect_vector(b, want_b, "defocus_disk_v", "v", LENS)
+    _expect_axes(_disk(fn), U, V, LENS)
 
 
 def check_disk_zero(fn):
     a, b = _disk(fn, defocus_angle=0.0)
     if not (close(a, np.zeros(3)) and close(b, np.zeros(3))):
         size = max(np.linalg.norm(a), np.linalg.norm(b))
-        raise Failure(f"defocus_angle 0 (a pinhole) gives a disk {num(size)} units across, not 0")
+        raise Failure(f"defocus_angle 0 (a pinhole) gives a disk {units(size)} across, not 0")
 
 
 def check_disk_random(fn):
+    """On fresh lenses, the properties the visible checks found right."""
+    sized, along = found_right(passed(check_disk_radius) and passed(check_disk_zero),
+                               check_disk_axes)  # fmt: skip
     rng = np.random.default_rng([61, run_seed()])
     for _ in range(10):
         u, v, _w = basis(rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
         fd, angle = float(rng.uniform(0.2, 20)), float(rng.uniform(0, 60))
         got = _disk(fn, u, v, fd, angle)
-        for g, want, name in zip(got, reference_disk(u, v, fd, angle), "uv"):
-            expect_vector(g, want, f"defocus_disk_{name}", name, "for another lens")
+        where = f"for defocus_angle {num(round(angle, 2))} at focus_dist {num(round(fd, 2))}"
+        if along:
+            _expect_axes(got, u, v, where)
+        if sized:
+            want = fd * math.tan(math.radians(angle / 2))
+            for name, d in (("defocus_disk_u", got[0]), ("defocus_disk_v", got[1])):
+                if not close(np.linalg.norm(d), want):
+                    raise Failure(differ_number(np.linalg.norm(d), want,
+                                                f"the length of {name}", where))  # fmt: skip
 
 
 def _radius_is(fn, value):
@@ -134,7 +153,7 @@ def lens_symptom(disk, off) -> str | None:
     worst = float(np.max(np.abs(off)))
     if worst > 1e-4:
         return (
-            f"the ray origins are up to {num(worst)} units off the lens plane (the plane through "
+            f"the ray origins are up to {units(worst)} off the lens plane (the plane through "
             "the camera centre spanned by u and v)"
         )
     r = np.hypot(disk[:, 0], disk[:, 1])
@@ -163,7 +182,7 @@ def check_lens_origin(fn):
 def check_lens_uniform(fn):
     _, _, disk, off = _lens_rays(fn, lens_camera(), 2, 1, 63)
     if lens_symptom(disk, off):
-        raise Failure("not judged: the ray origins are not on the defocus disk (see above)")
+        raise NotJudged("not judged: it needs ray origins on the defocus disk")
     r2 = np.sum(disk**2, -1)
     inner = np.mean(r2 < 0.25)  # a quarter of a uniform disk's area lies within half its radius
     mean = disk.mean(axis=0)
@@ -199,7 +218,7 @@ def check_lens_jitter(fn):
     origin, direction, _, _ = _lens_rays(fn, camera, 2, 1, 63)
     dx, dy = offsets(camera, origin, direction, 2, 1)
     if not inside_pixel(dx, dy):
-        raise Failure("not judged: the rays miss their pixel (see above)")
+        raise NotJudged("not judged: it needs rays that cross the focus plane inside their pixel")
     for what, d, ends in (("the jitter across", dx, ACROSS), ("the jitter down", dy, DOWN)):
         symptom = uniform_symptom(d, -0.5, 0.5, f"{what} (in pixels)", ends)
         if symptom:
@@ -211,9 +230,10 @@ def check_lens_independent(fn):
     origin, direction, disk, off = _lens_rays(fn, camera, 2, 1, 63)
     dx, dy = offsets(camera, origin, direction, 2, 1)
     if not inside_pixel(dx, dy) or lens_symptom(disk, off):
-        raise Failure("not judged: the rays miss their pixel or the disk (see above)")
+        raise NotJudged("not judged: it needs rays that start on the disk and cross the focus "
+                        "plane inside their pixel")  # fmt: skip
     if np.ptp(dx) < 1e-6 or np.ptp(disk[:, 0]) < 1e-6:
-        raise Failure("not judged: the jitter or the lens point never varies (see above)")
+        raise NotJudged("not judged: it needs a jitter and a lens point that both vary")
     symptom = dependence_symptom(np.stack([dx, dy], -1), disk)
     if symptom:
         raise Failure(symptom)
@@ -222,13 +242,15 @@ def check_lens_independent(fn):
 def check_lens_keys(fn):
     camera = lens_camera()
     expect_deterministic(
-        lambda k: ray_parts(fn(camera, k, 3, 3))[0], 67,
+        lambda k: np.concatenate(ray_parts(fn(camera, k, 3, 3))), 67,
         "the same key gave two different rays: is there random state outside the key?",
-        "two different keys gave the same ray origin: the lens point does not come from the key",
+        "two different keys gave the same ray: it does not come from the key",
     )  # fmt: skip
 
 
 def check_lens_other_camera(fn):
+    """On a fresh camera and lens, the properties the visible checks found right."""
+    on_disk, focused = found_right(check_lens_origin, check_lens_focus)
     rng = np.random.default_rng([68, run_seed()])
     width, height = (int(n) for n in rng.integers(4, 16, 2))
     i, j = int(rng.integers(width)), int(rng.integers(height))
@@ -237,10 +259,16 @@ def check_lens_other_camera(fn):
         lookat=(0.0, 0.5, 0.0), vfov=float(rng.uniform(30, 90)),
         defocus_angle=float(rng.uniform(5, 40)), focus_dist=float(rng.uniform(2, 8)),
     )  # fmt: skip
-    origin, direction, disk, _ = _lens_rays(fn, camera, i, j, run_seed())
+    origin, direction, disk, off = _lens_rays(fn, camera, i, j, run_seed())
+    where = f"of another {width} x {height} camera, pixel (i={i}, j={j})"
+    symptom = lens_symptom(disk, off) if on_disk else None
+    if symptom:
+        raise Failure(f"for the rays {where}, {symptom}")
     dx, dy = offsets(camera, origin, direction, i, j)
-    if not inside_pixel(dx, dy) or np.max(np.hypot(*disk.T)) > 1 + 1e-4:
-        raise Failure("wrong rays for another camera")
+    if focused and not inside_pixel(dx, dy):
+        bad = ~((np.abs(dx) <= 0.501) & (np.abs(dy) <= 0.501))
+        raise Failure(f"{np.mean(bad):.0%} of the rays {where} cross the focus plane outside "
+                      "that pixel")  # fmt: skip
 
 
 def _lens_sample(fn):

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Check, Failure, Mistake, Question, run_seed
-from .probe import attempt, fmt, number
+from .core import Check, Failure, Mistake, Question, found_right, run_seed
+from .probe import attempt, fmt, kind, number
 
 EXERCISE = "07-fit-the-camera"
 
@@ -22,7 +23,7 @@ EXERCISE = "07-fit-the-camera"
 BALLS = ((-1.1, 0.0, -1.0), (0.0, 0.0, -1.0), (1.1, 0.0, -1.0))
 RADIUS = 0.5
 LOOKFROM = (0.0, 1.0, 3.0)
-TRUE_VFOV, START_VFOV = 30.0, 40.0
+TRUE_VFOV, START_VFOV = 30.0, 36.0  # lesson 08's fit: the target's vfov, 6 degrees wider
 STEPS, LEARNING_RATE = 100, 1000.0
 VFOV_TOLERANCE = 0.1  # degrees
 
@@ -42,6 +43,17 @@ def reference_loss(image, target):
 
 def reference_step(params, grads, learning_rate):
     return {name: params[name] - learning_rate * grads[name] for name in params}
+
+
+_gradient = jax.jit(jax.grad(lambda vfov, target: reference_loss(ball_sizes(vfov), target)))
+
+
+def reference_fit(target, start_vfov, steps, learning_rate):
+    """The exercise's fit (lesson 08's loop on the balls' sizes), for the pictures."""
+    vfov = jnp.asarray(start_vfov, jnp.float32)
+    for _ in range(int(steps)):
+        vfov = vfov - learning_rate * _gradient(vfov, jnp.asarray(target))
+    return vfov
 
 
 # --- image_loss ----------------------------------------------------------------------------------
@@ -74,30 +86,62 @@ def _loss_symptom(got: float, image, target) -> str:
     return f"for these images a mean squared error is {fmt(mean_square)}"
 
 
+def _one_number(fn, image, target, name="image_loss(image, target)") -> float:
+    return number(fn(jnp.asarray(image), jnp.asarray(target)), name)
+
+
 def check_loss_number(fn):
+    image, target = _images(1)
+    _one_number(fn, image, target)
+
+
+def check_loss_value(fn):
     image, target = _images(1)
     _loss(fn, image, target, "of two 8 x 6 images")
 
 
 def check_loss_zero(fn):
     image, _ = _images(2)
-    got = number(fn(jnp.asarray(image), jnp.asarray(image)), "image_loss(image, image)")
+    got = _one_number(fn, image, image, "image_loss(image, image)")
     if abs(got) > 1e-7:
         raise Failure(f"image_loss of an image against itself is {fmt(got)}, not 0")
 
 
 def check_loss_sizes(fn):
-    for shape in ((3, 4, 3), (12, 20, 3)):
-        image, target = _images(3, shape)
-        _loss(fn, image, target, f"of two {shape[1]} x {shape[0]} images")
+    """The same kind of number for a picture of any size: a picture and the same picture tiled
+    4 x 4 times have the same loss (whatever rule the loss follows: that is the value's check)."""
+    image, target = _images(3, (3, 4, 3))
+    small = _one_number(fn, image, target)
+    tiled = _one_number(fn, np.tile(image, (4, 4, 1)), np.tile(target, (4, 4, 1)))
+    if not math.isclose(tiled, small, rel_tol=1e-4, abs_tol=1e-7):
+        raise Failure(f"image_loss of a 4 x 3 picture is {fmt(small)}, and of the same picture "
+                      f"tiled 4 x 4 times {fmt(tiled)}: {fmt(tiled / small) if small else 'a'} "
+                      "times as much for the same difference per pixel")  # fmt: skip
 
 
 def check_loss_random(fn):
+    """On fresh images, the properties the visible checks found right."""
+    one, valued, zero, sized = found_right(check_loss_number, check_loss_value, check_loss_zero,
+                                           check_loss_sizes)  # fmt: skip
     rng = np.random.default_rng([71, run_seed()])
     for _ in range(3):
         h, w = (int(n) for n in rng.integers(2, 30, 2))
         image, target = _images(int(rng.integers(2**31)), (h, w, 3))
-        _loss(fn, image, target, "of two random images")
+        if one:
+            _one_number(fn, image, target)
+        if zero:
+            got = _one_number(fn, image, image, "image_loss(image, image)")
+            if abs(got) > 1e-7:
+                raise Failure(f"image_loss of a random {w} x {h} image against itself is "
+                              f"{fmt(got)}, not 0")  # fmt: skip
+        if valued:
+            _loss(fn, image, target, f"of two random {w} x {h} images")
+        if sized:
+            small = _one_number(fn, image, target)
+            tiled = _one_number(fn, np.tile(image, (2, 3, 1)), np.tile(target, (2, 3, 1)))
+            if not math.isclose(tiled, small, rel_tol=1e-4, abs_tol=1e-7):
+                raise Failure(f"image_loss of a random {w} x {h} picture tiled 3 x 2 times is "
+                              f"{fmt(tiled / small) if small else 'not'} times its loss alone")  # fmt: skip
 
 
 def _loss_ratio(fn):
@@ -130,44 +174,97 @@ def _params(seed: int):
     return params, grads
 
 
-def _step(fn, params, grads, rate, where: str):
+def _step(fn, params, grads, rate):
+    """The student's new parameters, as float64 arrays by name (a Failure unless a dict with
+    the same names: the dict's check)."""
     got = fn({k: jnp.asarray(v) for k, v in params.items()},
              {k: jnp.asarray(v) for k, v in grads.items()}, rate)  # fmt: skip
     if not isinstance(got, dict) or set(got) != set(params):
-        names = sorted(got) if isinstance(got, dict) else type(got).__name__
+        names = sorted(got) if isinstance(got, dict) else kind(got)
         raise Failure(f"should return a dict with the same names as params {sorted(params)}, "
                       f"got {names}")  # fmt: skip
+    return {name: np.asarray(got[name], np.float64) for name in params}
+
+
+def _moves(fn, params, grads, rate):
+    """``{name: (moved, step)}``: how far each parameter moved, and the gradient times the rate."""
+    got = _step(fn, params, grads, rate)
+    out = {}
     for name in params:
-        value = np.asarray(got[name], np.float64)
         start, slope = np.float64(params[name]), np.float64(grads[name])
-        want = start - rate * slope
-        if value.shape != np.shape(want) or not np.allclose(value, want, rtol=1e-5, atol=1e-6):
-            moved = value - start
-            if np.allclose(moved, rate * slope, rtol=1e-5, atol=1e-6):
-                raise Failure(f"{name} {where} moved along its gradient, uphill: the loss grows")
-            if np.allclose(moved, 0, atol=1e-9):
-                raise Failure(f"{name} {where} did not move")
-            if np.allclose(moved, -slope, rtol=1e-5, atol=1e-6) and rate != 1:
-                raise Failure(f"{name} {where} moved by its whole gradient: the step size "
-                              f"{fmt(rate)} plays no part")  # fmt: skip
-            raise Failure(f"{name} {where} went from {fmt(start)} to {fmt(value)}; its gradient "
-                          f"was {fmt(slope)} and the step size {fmt(rate)}")  # fmt: skip
+        if got[name].shape != np.shape(start):
+            raise Failure(f"{name} came back with shape {got[name].shape}, where it was "
+                          f"{np.shape(start)}")  # fmt: skip
+        out[name] = (got[name] - start, rate * slope)
+    return out
 
 
-def check_step_one(fn):
+def _expect_downhill(moves, where):
+    for name, (moved, step) in moves.items():
+        if np.allclose(moved, 0, atol=1e-9):
+            raise Failure(f"{name} {where} did not move")
+        if float(np.sum(moved * step)) > 0:
+            raise Failure(f"{name} {where} moved along its gradient, uphill: the loss grows")
+        if not np.allclose(moved / np.linalg.norm(moved), -step / np.linalg.norm(step),
+                           atol=1e-5):  # fmt: skip
+            raise Failure(f"{name} {where} did not move straight against its gradient")
+
+
+def _expect_size(moves, rate, where):
+    for name, (moved, step) in moves.items():
+        size, want = float(np.linalg.norm(moved)), float(np.linalg.norm(step))
+        if want == 0 or size == 0:
+            continue  # nothing moved: the downhill check says so
+        if not math.isclose(size, want, rel_tol=1e-5, abs_tol=1e-6):
+            rule = (f": the step size {fmt(rate)} plays no part"
+                    if math.isclose(size, want / rate, rel_tol=1e-5) and rate != 1 else "")
+            raise Failure(f"{name} {where} moved {fmt(size)}, where its gradient was "
+                          f"{fmt(want / rate)} long and the step size {fmt(rate)}{rule}")  # fmt: skip
+
+
+def check_step_dict(fn):
+    params, grads = _params(5)
+    _step(fn, params, grads, 0.1)
+
+
+def check_step_downhill(fn):
     params, grads = _params(4)
-    _step(fn, {"vfov": params["vfov"]}, {"vfov": grads["vfov"]}, 0.5, "after one step")
+    _expect_downhill(_moves(fn, {"vfov": params["vfov"]}, {"vfov": grads["vfov"]}, 0.5),
+                     "after one step")  # fmt: skip
+
+
+def check_step_size(fn):
+    params, grads = _params(4)
+    _expect_size(_moves(fn, {"vfov": params["vfov"]}, {"vfov": grads["vfov"]}, 0.5), 0.5,
+                 "after one step")  # fmt: skip
 
 
 def check_step_every_name(fn):
+    """Every parameter of the dict takes the step the first one takes (whatever that step is:
+    its direction and size are the checks above's)."""
     params, grads = _params(5)
-    _step(fn, params, grads, 0.1, "after one step")
+    moves = _moves(fn, params, grads, 0.1)
+    ratios = {name: np.asarray(m) / np.asarray(s) for name, (m, s) in moves.items()}
+    first = float(np.ravel(ratios["vfov"])[0])
+    for name, ratio in ratios.items():
+        if not np.allclose(ratio, first, rtol=1e-4, atol=1e-6):
+            raise Failure(f"{name} did not take the same step as vfov: each parameter should "
+                          "move by its own gradient, the same way")  # fmt: skip
 
 
 def check_step_random(fn):
+    """On fresh parameters, the properties the visible checks found right."""
+    candidates = (check_step_downhill, check_step_size, check_step_every_name)
+    judged = [c for c, ok in zip(candidates, found_right(*candidates)) if ok]
     rng = np.random.default_rng([72, run_seed()])
     params, grads = _params(int(rng.integers(2**31)))
-    _step(fn, params, grads, float(rng.uniform(0.01, 3)), "after one step")
+    rate = float(rng.uniform(0.01, 3))
+    moves = _moves(fn, params, grads, rate)
+    where = f"after one step of size {fmt(rate)}"
+    if check_step_downhill in judged:
+        _expect_downhill(moves, where)
+    if check_step_size in judged:
+        _expect_size(moves, rate, where)
 
 
 def _moved(fn):
@@ -213,22 +310,57 @@ def check_fit_lesson(fn):
     _expect_fit(fn, TRUE_VFOV, START_VFOV, f"from {START_VFOV:g} degrees,")
 
 
+def _expect_steps(fn, truth: float, start: float, where: str = ""):
+    at = f"{where} " if where else ""
+    got = _fit(fn, truth, start, steps=0)
+    if abs(got - start) > 1e-4:
+        raise Failure(f"{at}with steps=0 the fit should return its start, {fmt(start)} "
+                      f"degrees; it returned {fmt(got)}")  # fmt: skip
+    three = _fit(fn, truth, start, steps=3)
+    then_two = _fit(fn, truth, three, steps=2)
+    five = _fit(fn, truth, start, steps=5)
+    if math.isclose(three, five, rel_tol=1e-6, abs_tol=1e-6):
+        raise Failure(f"{at}3 steps and 5 steps from {fmt(start)} degrees both end at "
+                      f"{fmt(five)}: the number of steps asked for makes no difference")  # fmt: skip
+    if not math.isclose(then_two, five, rel_tol=1e-4, abs_tol=1e-4):
+        raise Failure(f"{at}3 steps from {fmt(start)} degrees and then 2 more end at "
+                      f"{fmt(then_two)}, 5 steps at {fmt(five)}: the fit does not take the "
+                      "steps it is asked for")  # fmt: skip
+
+
 def check_fit_steps(fn):
-    got = _fit(fn, TRUE_VFOV, START_VFOV, steps=0)
-    if abs(got - START_VFOV) > 1e-4:
-        raise Failure(f"with steps=0 the fit should return its start, {START_VFOV:g} degrees; "
-                      f"it returned {fmt(got)}")  # fmt: skip
-    one = _fit(fn, TRUE_VFOV, START_VFOV, steps=1)
-    if not START_VFOV > one > TRUE_VFOV - 5:
-        raise Failure(f"one step from {START_VFOV:g} degrees went to {fmt(one)}, not a little "
-                      f"way towards the target's {TRUE_VFOV:g}")  # fmt: skip
+    """The loop takes exactly the steps asked for: none for steps=0, and 3 steps and then 2 more
+    end where 5 steps end (whichever way each step goes: that is the next check's)."""
+    _expect_steps(fn, TRUE_VFOV, START_VFOV)
+
+
+def _expect_downhill_fit(fn, truth: float, start: float, where: str = ""):
+    at = f"{where} " if where else ""
+    one = _fit(fn, truth, start, steps=1)
+    if not (min(start, truth) - 5 < one < max(start, truth) + 5 and abs(one - truth) < abs(
+            start - truth)):  # fmt: skip
+        raise Failure(f"{at}one step from {fmt(start)} degrees went to {fmt(one)}, not a "
+                      f"little way towards the target's {fmt(round(truth, 2))}")  # fmt: skip
+
+
+def check_fit_downhill(fn):
+    _expect_downhill_fit(fn, TRUE_VFOV, START_VFOV)
 
 
 def check_fit_random(fn):
+    """Another camera, fitted: judged when the lesson's fit is right (the visible checks say
+    what is wrong otherwise)."""
+    fitted, stepped, downhill = found_right(check_fit_lesson, check_fit_steps, check_fit_downhill)
     rng = np.random.default_rng([73, run_seed()])
     truth = float(rng.uniform(24, 36))
     start = truth + float(rng.choice([-1, 1])) * float(rng.uniform(3, 6))
-    _expect_fit(fn, truth, start, "for another camera,")
+    where = f"for another camera (from {fmt(round(start, 2))} degrees),"
+    if fitted:
+        _expect_fit(fn, truth, start, where)
+    if stepped:
+        _expect_steps(fn, truth, start, where)
+    if downhill:
+        _expect_downhill_fit(fn, truth, start, where)
 
 
 def fit_goes_uphill(fn):
@@ -252,9 +384,10 @@ QUESTIONS = (
         "image_loss",
         "A loss: how far a picture is from the target",
         (
-            Check("one number, the mean squared error of two images", 2, check_loss_number),
+            Check("returns one number", 1, check_loss_number),
+            Check("the mean squared error of two images", 1, check_loss_value),
             Check("zero for a picture against itself", 1, check_loss_zero),
-            Check("the same rule for images of every size", 1, check_loss_sizes),
+            Check("the same number for a picture tiled many times", 1, check_loss_sizes),
             Check("random images", 1, check_loss_random, hidden=True),
         ),
         (
@@ -280,7 +413,9 @@ QUESTIONS = (
         "descent_step",
         "One step of gradient descent",
         (
-            Check("one parameter takes one step downhill", 2, check_step_one),
+            Check("returns a dict with the same names as params", 1, check_step_dict),
+            Check("a parameter moves against its gradient, downhill", 1, check_step_downhill),
+            Check("it moves by the step size times its gradient", 1, check_step_size),
             Check("every parameter in the dict takes its step", 1, check_step_every_name),
             Check("random parameters and step sizes", 1, check_step_random, hidden=True),
         ),
@@ -306,8 +441,9 @@ QUESTIONS = (
         "fit_vfov",
         "Fit the camera's vfov to a target",
         (
-            Check(FIT_LESSON, 3, check_fit_lesson),
+            Check(FIT_LESSON, 2, check_fit_lesson),
             Check("takes exactly the steps it is asked for", 1, check_fit_steps),
+            Check("one step moves vfov a little way towards the target", 1, check_fit_downhill),
             Check("another camera, from too wide or too narrow", 2, check_fit_random,
                   hidden=True),
         ),

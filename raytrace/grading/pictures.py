@@ -30,6 +30,7 @@ from ..world import prepare
 from . import grading
 from .core import short
 from .ex05_practice_camera import BALLS, IMAGE_HEIGHT, IMAGE_WIDTH, REFERENCE
+from .probe import num
 from .rayprobe import ray_parts
 
 WIDTH, HEIGHT = 160, 90  # small: a render in under a second on a laptop
@@ -233,6 +234,19 @@ def on_viewport(camera, origin, direction) -> np.ndarray:
     return np.stack([point @ du / (du @ du), point @ dv / (dv @ dv)], axis=-1)
 
 
+def include(ax, points, xlim, ylim, pad: float = 0.1, flip_y: bool = False) -> None:
+    """Axes limits of at least ``xlim`` and ``ylim``, widened to include every finite point of
+    ``points`` ``[n, 2]`` (a point off the axes is a point the student cannot see)."""
+    points = np.asarray(points, np.float64).reshape(-1, 2)
+    points = points[np.all(np.isfinite(points), axis=1)]
+    (x0, x1), (y0, y1) = xlim, ylim
+    if points.size:
+        x0, x1 = min(x0, points[:, 0].min() - pad), max(x1, points[:, 0].max() + pad)
+        y0, y1 = min(y0, points[:, 1].min() - pad), max(y1, points[:, 1].max() + pad)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim((y1, y0) if flip_y else (y0, y1))
+
+
 def _range(name: str, values) -> str:
     values = np.asarray(values)[np.isfinite(values)]
     if values.size == 0:
@@ -257,6 +271,7 @@ def samples_panel(camera, origin, direction) -> Panel:
     owner = np.broadcast_to((rows * direction.shape[1] + columns)[..., None], xy.shape[:3]).ravel()
     samples = direction.shape[2]
     keys_shared = _shared_offsets(offset) if samples > 1 else ""
+    shared = _sharing_pixels(offset) if samples > 1 else set()
 
     def draw(ax):
         width, height = camera.image_width, camera.image_height
@@ -265,6 +280,9 @@ def samples_panel(camera, origin, direction) -> Panel:
             for i in range(width):
                 ax.fill([i, i + 1, i + 1, i], [j, j, j + 1, j + 1], lw=0,
                         color=palette[j * width + i], alpha=0.12)  # fmt: skip
+                if (j, i) in shared:  # the same offsets as another pixel: the same keys
+                    ax.fill([i, i + 1, i + 1, i], [j, j, j + 1, j + 1], fill=False, lw=0,
+                            hatch="////", edgecolor="red")  # fmt: skip
         for i in range(width + 1):
             ax.plot([i, i], [0, height], color="0.6", lw=0.8)
         for j in range(height + 1):
@@ -273,8 +291,8 @@ def samples_panel(camera, origin, direction) -> Panel:
         ax.plot(cx.ravel(), cy.ravel(), "k+", ms=4, mew=0.8)
         ax.scatter(flat[:, 0], flat[:, 1], s=3 if samples > 1 else 30, c=palette[owner],
                    linewidths=0)  # fmt: skip
-        ax.set_xlim(-0.6, width + 0.6)
-        ax.set_ylim(height + 0.6, -0.6)  # row 0 at the top, as in the picture
+        # Row 0 at the top, as in the picture; widened to every ray that landed elsewhere.
+        include(ax, flat, (-0.6, width + 0.6), (-0.6, height + 0.6), flip_y=True)
         ax.set_aspect("equal")
 
     note = (
@@ -290,6 +308,16 @@ def _palette(count: int) -> np.ndarray:
 
     hue = (np.arange(count) * 0.618034) % 1.0
     return hsv_to_rgb(np.stack([hue, np.full(count, 0.9), np.full(count, 0.8)], -1))
+
+
+def _sharing_pixels(offset) -> set[tuple[int, int]]:
+    """The pixels ``(row, column)`` whose offsets are exactly another pixel's (shared keys)."""
+    rows, columns = offset.shape[:2]
+    patterns: dict[bytes, list[tuple[int, int]]] = {}
+    for j in range(rows):
+        for i in range(columns):
+            patterns.setdefault(np.round(offset[j, i], 3).tobytes(), []).append((j, i))
+    return {p for group in patterns.values() if len(group) > 1 for p in group}
 
 
 def _shared_offsets(offset) -> str:
@@ -322,8 +350,7 @@ def lens_panel(camera, origin, direction) -> Panel:
         ax.plot(np.cos(circle), np.sin(circle), color="0.3", lw=1)
         ax.scatter(lens[:, 0], lens[:, 1], s=3, c=jitter, cmap="coolwarm", vmin=-0.5,
                    vmax=0.5, linewidths=0)  # fmt: skip
-        ax.set_xlim(-1.4, 1.4)
-        ax.set_ylim(-1.4, 1.4)
+        include(ax, lens, (-1.4, 1.4), (-1.4, 1.4))  # a lens far too large still shows
         ax.set_aspect("equal")
 
     r = np.linalg.norm(lens, axis=-1)
@@ -373,12 +400,97 @@ def show_camera_basis(camera_basis):
     )
 
 
+# Small images whose rows do not fit exactly: ``(image_width, aspect_ratio)``.
+HEIGHT_CASES = ((7, 2.0), (3, 5.0), (16, 16 / 9), (10, 2.4))
+
+
+def image_grid_panel(image_height_for) -> Panel:
+    """The images ``image_height_for`` makes for :data:`HEIGHT_CASES`, drawn as grids of square
+    pixels side by side (a part row drawn as a part square, no row as nothing)."""
+    heights = [float(np.asarray(image_height_for(w, a))) for w, a in HEIGHT_CASES]
+
+    def draw(ax):
+        x = 0.0
+        for (width, _aspect), height in zip(HEIGHT_CASES, heights):
+            rows = max(0.0, height) if np.isfinite(height) else 0.0
+            for i in range(width + 1):
+                ax.plot([x + i, x + i], [0, rows], color="0.35", lw=0.8)
+            for j in range(int(np.floor(rows)) + 1):
+                ax.plot([x, x + width], [j, j], color="0.35", lw=0.8)
+            if rows != np.floor(rows):
+                ax.plot([x, x + width], [rows, rows], color="red", lw=1.5)
+            ax.fill([x, x + width, x + width, x], [0, 0, rows, rows], color="tab:blue",
+                    alpha=0.25, lw=0)  # fmt: skip
+            x += width + 2
+        ax.set_xlim(-1, x - 1)
+        top = max([6.0] + [h for h in heights if np.isfinite(h)])
+        ax.set_ylim(top + 0.5, -0.5)
+        ax.set_aspect("equal")
+
+    sizes = ", ".join(f"{w} at {a:.3g}: {num(h)} rows" for (w, a), h in zip(HEIGHT_CASES, heights))
+    return Panel(draw=draw, note=f"{sizes}\n(a red line: a part of a row)")
+
+
+def show_image_height(image_height_for):
+    """The small images ``image_height_for`` makes, as grids of pixels, beside the book's."""
+    from .ex02_field_of_view import reference_height
+
+    beside(
+        lambda: image_grid_panel(image_height_for),
+        lambda: image_grid_panel(reference_height),
+        "images of a few widths and aspect ratios, one square per pixel",
+        row_height=2.4,
+    )
+
+
+VIEWPORT_CASE = (7, 2.0)  # 7 pixels wide at 2:1 asked for: 3 rows, a real ratio of 7 / 3
+
+
+def viewport_grid_panel(viewport_size, vfov: float) -> Panel:
+    """The viewport ``viewport_size`` gives a small image (:data:`VIEWPORT_CASE`), at focus_dist
+    1, in scene units, divided into its pixels: square pixels when the width follows the image's
+    real ratio."""
+    from .ex02_field_of_view import reference_height
+
+    width, aspect = VIEWPORT_CASE
+    rows = reference_height(width, aspect)
+    vw, vh = (float(x) for x in viewport_size(vfov, 1.0, width, aspect))
+    shape = (vw / width) / (vh / rows) if vh else math.inf
+
+    def draw(ax):
+        for i in range(width + 1):
+            ax.plot([i * vw / width - vw / 2] * 2, [-vh / 2, vh / 2], color="0.35", lw=0.8)
+        for j in range(rows + 1):
+            ax.plot([-vw / 2, vw / 2], [j * vh / rows - vh / 2] * 2, color="0.35", lw=0.8)
+        ax.fill([-vw / 2, vw / 2, vw / 2, -vw / 2], [-vh / 2, -vh / 2, vh / 2, vh / 2],
+                color="tab:blue", alpha=0.2, lw=0)  # fmt: skip
+        reach = 2 * math.tan(math.radians(vfov) / 2) * 1.6  # the true viewport's scale, widened
+        corners = [(-vw / 2, -vh / 2), (vw / 2, vh / 2)]
+        include(ax, corners, (-reach, reach), (-reach * 0.6, reach * 0.6))
+        ax.set_aspect("equal")
+
+    return Panel(draw=draw, note=(
+        f"the viewport of a {width} x {rows} image (asked for {width} wide at {aspect:g}:1), "
+        f"vfov {vfov:g},\nfocus_dist 1: {num(vw)} by {num(vh)}; each pixel {num(shape)} times "
+        "as wide as it is high"
+    ))  # fmt: skip
+
+
 def show_viewport_size(viewport_size, vfov: float = 40.0):
+    from .ex02_field_of_view import reference_viewport
+
     settings = dict(WIDE, vfov=vfov)
     beside(
         lambda: render_camera(camera_from_parts(settings, viewport=viewport_size)),
         lambda: render_camera(reference_camera(**settings)),
-        f"vfov {vfov:g} with your viewport_size",
+        f"vfov {vfov:g} with your viewport_size;\nbelow, the viewport of a small image whose "
+        "rows do not fit its aspect ratio exactly",
+        rows=[
+            (
+                lambda: viewport_grid_panel(viewport_size, vfov),
+                lambda: viewport_grid_panel(reference_viewport, vfov),
+            )
+        ],
     )
 
 
@@ -432,8 +544,7 @@ def show_sample_square(sample_square, count: int = 400):
             ax.fill([-0.5, 0.5, 0.5, -0.5], [-0.5, -0.5, 0.5, 0.5], color="0.9", zorder=0)
             ax.scatter(offsets[:, 0], offsets[:, 1], s=4, color="tab:blue", linewidths=0)
             ax.plot([0], [0], "k+", ms=8)
-            ax.set_xlim(-1.6, 1.6)
-            ax.set_ylim(1.6, -1.6)
+            include(ax, offsets, (-1.6, 1.6), (-1.6, 1.6), flip_y=True)
             ax.set_aspect("equal")
 
         note = f"{_range('dx', offsets[:, 0])}, {_range('dy', offsets[:, 1])}\n(the pixel: -0.50 to +0.50)"
@@ -618,4 +729,53 @@ def show_defocus(defocus_disk, defocus_ray):
             (lambda: samples_panel(small, *yours()), lambda: samples_panel(small, *reference())),
         ],
         row_height=3.1,
+    )
+
+
+# --- exercise 7: the fit, step by step ------------------------------------------------------------
+
+FIT_STEPS = tuple(range(0, 101, 10))
+
+
+def fit_panel(fit_vfov, what: str) -> Panel:
+    """``fit_vfov`` from lesson 08's start, after 0, 10, ..., 100 steps: ``what`` is ``"vfov"``
+    (with the target's as a dashed line) or ``"loss"`` (the mean squared error of the balls'
+    sizes, measured here, whatever the fit's own loss says)."""
+    from .ex07_fit_the_camera import LEARNING_RATE, START_VFOV, TRUE_VFOV, ball_sizes
+
+    target = np.asarray(ball_sizes(TRUE_VFOV), np.float32)
+    vfovs = np.array([float(np.asarray(fit_vfov(jnp.asarray(target), START_VFOV, n,
+                                                LEARNING_RATE))) for n in FIT_STEPS])  # fmt: skip
+    losses = np.array([float(np.mean((np.asarray(ball_sizes(v), np.float64) - target) ** 2))
+                       if np.isfinite(v) else np.nan for v in vfovs])  # fmt: skip
+
+    def draw(ax):
+        ax.set_axis_on()
+        if what == "vfov":
+            ax.plot(FIT_STEPS, vfovs, "o-", ms=3)
+            ax.axhline(TRUE_VFOV, color="0.4", ls="--", lw=1)
+            ax.set_ylabel("vfov (degrees)", fontsize=8)
+        else:
+            ax.semilogy(FIT_STEPS, np.maximum(losses, 1e-16), "o-", ms=3, color="tab:red")
+            ax.set_ylabel("mean squared error", fontsize=8)
+        ax.set_xlabel("steps", fontsize=8)
+        ax.tick_params(labelsize=7)
+
+    if what == "vfov":
+        note = f"vfov after 100 steps: {num(vfovs[-1])} (the target's: {num(TRUE_VFOV)})"
+    else:
+        note = f"the loss after 100 steps: {losses[-1]:.2g}"
+    return Panel(draw=draw, note=note)
+
+
+def show_fit(fit_vfov):
+    """Your fit from lesson 08's start beside the reference's: vfov and the loss, every 10 steps."""
+    from .ex07_fit_the_camera import START_VFOV, reference_fit
+
+    beside(
+        lambda: fit_panel(fit_vfov, "vfov"),
+        lambda: fit_panel(reference_fit, "vfov"),
+        f"your fit_vfov from {START_VFOV:g} degrees, after 0 to 100 steps;\nbelow, the loss "
+        "(the mean squared error of the balls' sizes) at each",
+        rows=[(lambda: fit_panel(fit_vfov, "loss"), lambda: fit_panel(reference_fit, "loss"))],
     )

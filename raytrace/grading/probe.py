@@ -48,6 +48,11 @@ def parts(x, count: int, what: str) -> tuple:
     return tuple(x)
 
 
+def units(x, unit: str = "unit") -> str:
+    """``x`` scene units in words: "1 unit", "0.5 units", "3 units"."""
+    return f"{num(x)} {unit}" if num(x) == "1" else f"{num(x)} {unit}s"
+
+
 def num(x) -> str:
     """A number as a student writes it: ``3``, ``-0.25``, ``1.235e+04`` (never ``np.float64(3.0)``)."""
     x = float(x)
@@ -125,6 +130,56 @@ def differ_vector(got, want, name: str, meaning: str, where: str = "") -> str:
     if angle > 179.95:
         return f"{name}{at} points the opposite way to {meaning}"
     return f"{name}{at} is {num(round(angle, 1))} degrees away from {meaning}"
+
+
+def angle_between(a, b) -> float:
+    """The angle between the vectors ``a`` and ``b``, in radians, accurate for small angles
+    (pi when either is zero)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    la, lb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if la == 0 or lb == 0:
+        return math.pi
+    a, b = a / la, b / lb
+    return 2 * math.atan2(float(np.linalg.norm(a - b)), float(np.linalg.norm(a + b)))
+
+
+def differ_direction(got, want, name: str, meaning: str, where: str = "") -> str:
+    """What is wrong with the direction of ``got`` (its length is not this message's business):
+    "u is 35.3 degrees away from the camera's right", "points the opposite way to ..."."""
+    got, want = np.asarray(got, np.float64), np.asarray(want, np.float64)
+    at = f" {where}" if where else ""
+    if float(np.linalg.norm(got)) == 0:
+        return f"{name}{at} is the zero vector; it should point along {meaning}"
+    angle = math.degrees(angle_between(got, want))
+    if angle > 179.95:
+        return f"{name}{at} points the opposite way to {meaning}"
+    shown = num(round(angle, 1)) if angle >= 0.1 else f"{angle:.2g}"
+    return f"{name}{at} is {shown} degrees away from {meaning}"
+
+
+def kind(x) -> str:
+    """A value and its type as a student would name them: "225.0, a float", "3, an int",
+    "a tuple of 2", "an array of shape (3,)" (for messages about a wrong type)."""
+    if isinstance(x, bool):
+        return f"{x}, a bool"
+    if isinstance(x, int):
+        return f"{x}, an int"
+    if isinstance(x, float):
+        return f"{x!r}, a float" if math.isfinite(x) and abs(x) < 1e15 else f"{x}, a float"
+    if isinstance(x, np.generic):
+        value = x.item()
+        shown = repr(value) if isinstance(value, float) else str(value)
+        return f"{shown}, a NumPy {x.dtype.name}"
+    if isinstance(x, (tuple, list, dict)):
+        return f"a {type(x).__name__} of {len(x)}"
+    shape = getattr(x, "shape", None)
+    if shape is not None:
+        if tuple(shape) == ():
+            value = np.asarray(x).item()
+            shown = repr(value) if isinstance(value, float) else str(value)
+            return f"{shown}, an array of dtype {np.asarray(x).dtype.name}"
+        return f"an array of shape {tuple(shape)}"
+    return "None" if x is None else f"a {type(x).__name__}"
 
 
 def expect_vector(got, want, name: str, meaning: str, where: str = "", rtol: float = RTOL):

@@ -50,6 +50,26 @@ def many_rays(fn, camera, keys, i, j):
     return ray_parts(over_keys(fn, keys, before=(camera,), after=(i, j)))
 
 
+def rays_through(fn, camera, pixels, seed: int, count: int = SAMPLES) -> dict:
+    """``fn(camera, key, i, j)`` for ``count`` keys at each of ``pixels`` (``[(i, j), ...]``):
+    ``{pixel: (origins, directions)}`` as float64. One vmapped call over the keys and the pixels
+    together (one compilation, not one per pixel); a function that cannot take traced ``i`` and
+    ``j`` is then called pixel by pixel, with ``i`` and ``j`` as plain numbers."""
+    n = len(pixels)
+    keys = probe_keys(count * n, seed)
+    i = np.tile(np.array([p[0] for p in pixels], np.int32), count)  # item k * n + p: pixel p
+    j = np.tile(np.array([p[1] for p in pixels], np.int32), count)
+    origin, direction = ray_parts(fn.over((None, 0, 0, 0), camera, keys, i, j))
+    if direction.shape[0] == count * n:
+        origin = np.broadcast_to(origin, direction.shape)
+        return {p: (origin[k::n], direction[k::n]) for k, p in enumerate(pixels)}
+    out = {}  # the function was called one item at a time: pixel by pixel instead
+    for k, (pi, pj) in enumerate(pixels):
+        o, d = ray_parts(over_keys(fn, keys[k::n], before=(camera,), after=(pi, pj)))
+        out[(pi, pj)] = (np.broadcast_to(o, d.shape), d)
+    return out
+
+
 def expect_deterministic(answer, seed: int, same: str, different: str) -> None:
     """``answer(key)`` (an array) is the same for the same key and differs for another one:
     randomness from the key, not from hidden state. ``same``/``different``: the failure texts."""
@@ -162,6 +182,64 @@ def uniform_symptom(x, low: float, high: float, what: str, ends=ACROSS, slack: f
     return None
 
 
+def flat_symptom(x, what: str, ends=ACROSS):
+    """What keeps ``x`` from being spread evenly over the range it covers, in words, or None:
+    the shape of the distribution only (where the range lies and how wide it is are other
+    checks' business). Judged on ``x`` moved and scaled onto ``[0, 1]``, so a jitter of the
+    right shape in the wrong place passes here. A correct sampler is flagged about once in ten
+    million runs (as :func:`uniform_symptom`)."""
+    x = np.asarray(x, np.float64).ravel()
+    if not np.all(np.isfinite(x)):
+        return f"{what} is not a finite number for some rays"
+    lo, hi = float(x.min()), float(x.max())
+    if hi - lo < 1e-4 * max(1.0, abs(lo)):
+        return f"{what} is always {num(round(float(np.mean(x)), 4))}: nothing varies"
+    t = (x - lo) / (hi - lo)
+    n, bins = len(t), 10
+    if abs(float(t.mean()) - 0.5) > mean_tolerance(12**-0.5, n):
+        side = ends[1] if t.mean() > 0.5 else ends[0]
+        return (f"{what} crowds towards the {side} of the range it covers: its values "
+                f"average {float(t.mean()):.0%} of the way across that range, where an even "
+                "spread averages 50%")  # fmt: skip
+    counts, _ = np.histogram(t, bins=bins, range=(0.0, 1.0))
+    expected = n / bins
+    if np.sum((counts - expected) ** 2) / expected > CHI2_LIMIT_9DOF:
+        k = int(np.argmax(np.abs(counts - expected)))
+        return (f"{what} is not spread evenly over the range it covers: "
+                f"{counts[k] / n:.0%} of its values fall in the {_tenth(k, bins, ends)} of that "
+                "range (an even spread: 10%)")  # fmt: skip
+    return None
+
+
+def spread_symptom(x, width: float, what: str, unit: str, ends=ACROSS):
+    """Whether ``x`` spreads evenly over a range ``width`` wide, wherever that range lies, in
+    words, or None: nothing varies, too narrow, too wide, or not even (see
+    :func:`flat_symptom`)."""
+    x = np.asarray(x, np.float64).ravel()
+    if not np.all(np.isfinite(x)):
+        return f"{what} is not a finite number for some rays"
+    span = float(np.ptp(x))
+    if span < 1e-4 * width:  # float32 rounding is not a spread
+        return f"{what} is always {num(round(float(np.mean(x)), 4))}: nothing varies"
+    if span > width * (1 + 2e-3):
+        return f"{what} spans {num(span)}, wider than {unit} ({num(width)})"
+    if span < 0.9 * width:
+        return f"{what} spans only {num(span)}, where {unit} is {num(width)} wide"
+    return flat_symptom(x, what, ends)
+
+
+def correlation_symptom(a, b, what: str):
+    """Whether the draws ``a`` and ``b`` move together (a correlation an independent pair has
+    at most once in two million runs), in words, or None."""
+    a, b = np.asarray(a, np.float64).ravel(), np.asarray(b, np.float64).ravel()
+    if np.std(a) == 0 or np.std(b) == 0:
+        return None
+    r = float(np.corrcoef(a, b)[0, 1])
+    if abs(r) > mean_tolerance(1.0, len(a)):
+        return f"{what} move together (correlation {r:.2f}; independent draws have about 0)"
+    return None
+
+
 def first_repeat(points, atol: float = 2e-5):
     """The first pair ``(a, b)``, ``a < b``, of rows of ``points`` ``[n, d]`` that are equal
     within ``atol``, or None: all pairs are compared, not only against the first row."""
@@ -172,9 +250,6 @@ def first_repeat(points, atol: float = 2e-5):
         return None
     a, b = np.argwhere(same)[0]
     return int(a), int(b), int(same.sum())
-
-
-LENS_GAP = 128 / (45 * np.pi)  # mean distance of two independent uniform points of the unit disk
 
 
 def dependence_symptom(jitter, lens, count_limit: int = 4000):
@@ -200,12 +275,16 @@ def dependence_symptom(jitter, lens, count_limit: int = 4000):
 
     m = min(n, count_limit)
     _, nearest = cKDTree(jitter[:m]).query(jitter[:m], k=2)
-    gap = float(np.mean(np.linalg.norm(lens[:m] - lens[nearest[:, 1]], axis=-1)))
-    # A mean of m distances (standard deviation about 0.42 radius each) far below LENS_GAP.
-    if gap < LENS_GAP - 10 * 0.42 / m**0.5:
+    near = np.linalg.norm(lens[:m] - lens[nearest[:, 1]], axis=-1)
+    # Against the same lens points paired at random: whatever their distribution on the disk,
+    # independent draws put a jitter's nearest neighbour as far away on the lens as anyone.
+    partner = np.random.default_rng(0).permutation(m)
+    anyone = np.linalg.norm(lens[:m] - lens[partner], axis=-1)
+    diff = anyone - near
+    if np.mean(diff) > 6 * np.std(diff) / m**0.5 and np.mean(diff) > 0.05 * np.mean(anyone):
         return (
             f"the lens point follows the pixel jitter: rays whose jitter is nearly the same start "
-            f"{num(gap)} disk radii apart on average, where independent draws are about "
-            f"{num(LENS_GAP)} apart"
+            f"{num(np.mean(near))} disk radii apart on average, where two rays chosen at random "
+            f"start {num(np.mean(anyone))} apart"
         )
     return None
