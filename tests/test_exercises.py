@@ -189,13 +189,12 @@ MISTAKES = [
      "direction is the pixel sample"),
     ("04-get-ray", "camera_rays",
      [("keys = jax.random.split(key, (height, width, samples_per_pixel))",
-       ("keys = jnp.stack([key] * (height * width * samples_per_pixel)).reshape("
-       "height, width, samples_per_pixel)"))],
+       "keys = jnp.broadcast_to(key, (height, width, samples_per_pixel))")],
      "one key for every sample"),
     ("04-get-ray", "camera_rays",
      [("keys = jax.random.split(key, (height, width, samples_per_pixel))",
-       ("keys = jnp.stack([jax.random.split(key, samples_per_pixel)] * (height * width)).reshape("
-       "height, width, samples_per_pixel)"))],
+       ("keys = jnp.broadcast_to(jax.random.split(key, samples_per_pixel), "
+        "(height, width, samples_per_pixel))"))],
      "one key for every pixel"),
     ("04-get-ray", "camera_rays",
      [("jnp.arange(height), jnp.arange(width), indexing=\"ij\"",

@@ -108,11 +108,12 @@ check("fit_vfov", fit_vfov)
 # ## Your fit
 #
 # Your fit from 36 degrees, lesson 08's start, after every ten steps (left) beside the
-# reference's (right): `vfov` should settle on the target's 30 (the dashed line), and the loss
-# fall steadily to nearly zero. A curve that rises, or stays flat, names the step that is wrong.
+# reference's (right): `vfov` should settle on the target's 30 (the dashed line), and below, your
+# `image_loss` of the balls' sizes should fall steadily to nearly zero. A curve that rises, or
+# stays flat, names the step that is wrong.
 
 # %%
-show_fit(fit_vfov)
+show_fit(fit_vfov, image_loss)
 
 # %% [answer] why-silhouettes
 # Lesson 08 fits the balls' albedos with the plain gradient of a render, but needs a special

@@ -38,6 +38,7 @@ SAMPLES, DEPTH = 8, 8
 PRACTICE_SAMPLES = 4  # the practice pictures are the task's 400 x 225: fewer samples each
 # The jitter panels: a small camera whose pixels are drawn as squares, many samples in each.
 GRID_WIDTH, GRID_HEIGHT, GRID_SAMPLES = 5, 3, 48
+LENS_SAMPLES = 200  # rays per pixel of the lens panel (its dots show a density)
 WIDE = {
     "lookfrom": (-2.0, 2.0, 1.0),
     "lookat": (0.0, 0.0, -1.0),
@@ -137,7 +138,11 @@ def _cache_once() -> None:
 
 def library_rays(camera, seed: int = 1, spp: int = SAMPLES):
     """The library's own camera rays for ``camera`` (``get_ray`` with the renderer's keys)."""
-    key = jax.random.key(seed)
+    return _library_rays(camera, jax.random.key(seed), spp)
+
+
+@functools.partial(jax.jit, static_argnames=("spp",))
+def _library_rays(camera, key, spp: int):
     h, w = camera.image_height, camera.image_width
 
     def one(n, s):
@@ -146,6 +151,17 @@ def library_rays(camera, seed: int = 1, spp: int = SAMPLES):
 
     ray = jax.vmap(jax.vmap(one, (None, 0)), (0, None))(jnp.arange(h * w), jnp.arange(spp))
     return Ray(ray.origin.reshape(h, w, spp, 3), ray.direction.reshape(h, w, spp, 3))
+
+
+def compiled(fn, *args):
+    """``fn(*args)`` compiled as one program (a student's function vmapped op by op compiles
+    every primitive on its own, seconds each on a busy laptop); as it is when it cannot be."""
+    try:
+        return jax.jit(fn)(*args)
+    except NotImplementedError:
+        raise
+    except Exception:  # noqa: BLE001 - a function jit cannot trace: run it as written
+        return fn(*args)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -348,7 +364,7 @@ def lens_panel(camera, origin, direction) -> Panel:
     def draw(ax):
         circle = np.linspace(0, 2 * np.pi, 200)
         ax.plot(np.cos(circle), np.sin(circle), color="0.3", lw=1)
-        ax.scatter(lens[:, 0], lens[:, 1], s=3, c=jitter, cmap="coolwarm", vmin=-0.5,
+        ax.scatter(lens[:, 0], lens[:, 1], s=1.5, c=jitter, cmap="viridis", vmin=-0.5,
                    vmax=0.5, linewidths=0)  # fmt: skip
         include(ax, lens, (-1.4, 1.4), (-1.4, 1.4))  # a lens far too large still shows
         ax.set_aspect("equal")
@@ -366,15 +382,17 @@ def key_grid(shape, seed: int = 1):
     return jax.random.split(jax.random.key(seed), shape)
 
 
-def _pixel_rays(get_ray, camera, samples: int = GRID_SAMPLES, seed: int = 1):
-    """``get_ray(camera, key, i, j)`` for every pixel of ``camera`` and ``samples`` keys each:
-    ``(origin, direction)`` of shape ``[rows, columns, samples, 3]``."""
+def _pixel_rays(get_ray, camera, samples: int | None = None, seed: int = 1):
+    """``get_ray(camera, key, i, j)`` for every pixel of ``camera`` and ``samples`` keys each
+    (``GRID_SAMPLES``): ``(origin, direction)`` of shape ``[rows, columns, samples, 3]``."""
+    samples = GRID_SAMPLES if samples is None else samples
     h, w = camera.image_height, camera.image_width
     keys = key_grid((h, w, samples), seed)
     per_key = jax.vmap(get_ray, in_axes=(None, 0, None, None))
     try:
         per_pixel = jax.vmap(jax.vmap(per_key, (None, 0, 0, None)), (None, 0, None, 0))
-        origin, direction = ray_parts(per_pixel(camera, keys, jnp.arange(w), jnp.arange(h)))
+        origin, direction = ray_parts(compiled(per_pixel, camera, keys, jnp.arange(w),
+                                               jnp.arange(h)))  # fmt: skip
     except NotImplementedError:
         raise
     except Exception:  # noqa: BLE001 - pixel by pixel, for a function that only vmaps over keys
@@ -382,6 +400,11 @@ def _pixel_rays(get_ray, camera, samples: int = GRID_SAMPLES, seed: int = 1):
         origin = np.array([[np.broadcast_to(o, d.shape) for o, d in row] for row in parts])
         direction = np.array([[d for _, d in row] for row in parts])
     return np.broadcast_to(origin, direction.shape), direction
+
+
+def _first(rays, samples: int):
+    """The first ``samples`` rays of each pixel of ``(origin, direction)`` ``[H, W, S, 3]``."""
+    return tuple(np.asarray(r)[:, :, :samples] for r in rays)
 
 
 def _once(make):
@@ -401,7 +424,7 @@ def show_camera_basis(camera_basis):
 
 
 # Small images whose rows do not fit exactly: ``(image_width, aspect_ratio)``.
-HEIGHT_CASES = ((7, 2.0), (3, 5.0), (16, 16 / 9), (10, 2.4))
+HEIGHT_CASES = ((7, 2.0), (11, 2.4), (12, 15.0))
 
 
 def image_grid_panel(image_height_for) -> Panel:
@@ -529,7 +552,7 @@ def show_sample_square(sample_square, count: int = 400):
     def panel(fn):
         keys = jax.random.split(jax.random.key(3), count)
         try:
-            offsets = np.asarray(jax.vmap(fn)(keys), np.float64)
+            offsets = np.asarray(compiled(jax.vmap(fn), keys), np.float64)
         except NotImplementedError:
             raise
         except Exception:  # noqa: BLE001 - not vmappable: one key at a time is fine for a picture
@@ -714,11 +737,14 @@ def show_defocus(defocus_disk, defocus_ray):
         )
         h, w = camera.image_height, camera.image_width
         keys = jax.random.split(jax.random.key(1), (h, w, SAMPLES))
-        return render_rays(rays(camera, keys, jnp.arange(w), jnp.arange(h)))
+        return render_rays(compiled(rays, camera, keys, jnp.arange(w), jnp.arange(h)))
 
     small = dataclasses.replace(grid_camera(**LENS), defocus=True)
-    yours = _once(lambda: _pixel_rays(defocus_ray, student_camera(GRID_WIDTH, GRID_HEIGHT)))
-    reference = _once(lambda: _pixel_rays(rtcamera.get_ray, small))
+    # The lens gets more rays than the pixel squares: how they spread over the disk (crowding,
+    # corners, bands of colour) shows in a few thousand dots.
+    yours = _once(lambda: _pixel_rays(defocus_ray, student_camera(GRID_WIDTH, GRID_HEIGHT),
+                                      LENS_SAMPLES))  # fmt: skip
+    reference = _once(lambda: _pixel_rays(rtcamera.get_ray, small, LENS_SAMPLES))
     beside(
         mine,
         lambda: render_rays(library_rays(reference_camera(**LENS))),
@@ -726,7 +752,8 @@ def show_defocus(defocus_disk, defocus_ray):
         f"the rays of a {GRID_WIDTH} x {GRID_HEIGHT} image start on the lens and cross the focus plane",
         rows=[
             (lambda: lens_panel(small, *yours()), lambda: lens_panel(small, *reference())),
-            (lambda: samples_panel(small, *yours()), lambda: samples_panel(small, *reference())),
+            (lambda: samples_panel(small, *_first(yours(), GRID_SAMPLES)),
+             lambda: samples_panel(small, *_first(reference(), GRID_SAMPLES))),
         ],
         row_height=3.1,
     )
@@ -737,17 +764,23 @@ def show_defocus(defocus_disk, defocus_ray):
 FIT_STEPS = tuple(range(0, 101, 10))
 
 
-def fit_panel(fit_vfov, what: str) -> Panel:
+def fit_panel(fit_vfov, what: str, image_loss=None) -> Panel:
     """``fit_vfov`` from lesson 08's start, after 0, 10, ..., 100 steps: ``what`` is ``"vfov"``
-    (with the target's as a dashed line) or ``"loss"`` (the mean squared error of the balls'
-    sizes, measured here, whatever the fit's own loss says)."""
+    (with the target's as a dashed line) or ``"loss"``: ``image_loss`` of the balls' sizes
+    against the target at each (the mean squared error when it is None)."""
     from .ex07_fit_the_camera import LEARNING_RATE, START_VFOV, TRUE_VFOV, ball_sizes
 
     target = np.asarray(ball_sizes(TRUE_VFOV), np.float32)
     vfovs = np.array([float(np.asarray(fit_vfov(jnp.asarray(target), START_VFOV, n,
                                                 LEARNING_RATE))) for n in FIT_STEPS])  # fmt: skip
-    losses = np.array([float(np.mean((np.asarray(ball_sizes(v), np.float64) - target) ** 2))
-                       if np.isfinite(v) else np.nan for v in vfovs])  # fmt: skip
+
+    def loss(v):
+        sizes = np.asarray(ball_sizes(v), np.float32)
+        if image_loss is None:
+            return float(np.mean((np.float64(sizes) - target) ** 2))
+        return float(np.asarray(image_loss(jnp.asarray(sizes), jnp.asarray(target))))
+
+    losses = np.array([loss(v) if np.isfinite(v) else np.nan for v in vfovs])
 
     def draw(ax):
         ax.set_axis_on()
@@ -757,25 +790,31 @@ def fit_panel(fit_vfov, what: str) -> Panel:
             ax.set_ylabel("vfov (degrees)", fontsize=8)
         else:
             ax.semilogy(FIT_STEPS, np.maximum(losses, 1e-16), "o-", ms=3, color="tab:red")
-            ax.set_ylabel("mean squared error", fontsize=8)
+            ax.set_ylabel("image_loss", fontsize=8)
         ax.set_xlabel("steps", fontsize=8)
         ax.tick_params(labelsize=7)
 
     if what == "vfov":
         note = f"vfov after 100 steps: {num(vfovs[-1])} (the target's: {num(TRUE_VFOV)})"
     else:
-        note = f"the loss after 100 steps: {losses[-1]:.2g}"
+        note = f"image_loss at the start: {losses[0]:.3g}; after 100 steps: {losses[-1]:.2g}"
     return Panel(draw=draw, note=note)
 
 
-def show_fit(fit_vfov):
-    """Your fit from lesson 08's start beside the reference's: vfov and the loss, every 10 steps."""
-    from .ex07_fit_the_camera import START_VFOV, reference_fit
+def show_fit(fit_vfov, image_loss=None):
+    """Your fit from lesson 08's start beside the reference's: vfov every 10 steps and, below,
+    your ``image_loss`` of the balls' sizes there (the reference's loss on the right)."""
+    from .ex07_fit_the_camera import START_VFOV, reference_fit, reference_loss
 
     beside(
         lambda: fit_panel(fit_vfov, "vfov"),
         lambda: fit_panel(reference_fit, "vfov"),
-        f"your fit_vfov from {START_VFOV:g} degrees, after 0 to 100 steps;\nbelow, the loss "
-        "(the mean squared error of the balls' sizes) at each",
-        rows=[(lambda: fit_panel(fit_vfov, "loss"), lambda: fit_panel(reference_fit, "loss"))],
+        f"your fit_vfov from {START_VFOV:g} degrees, after 0 to 100 steps;\nbelow, your "
+        "image_loss of the balls' sizes against the target at each",
+        rows=[
+            (
+                lambda: fit_panel(fit_vfov, "loss", image_loss),
+                lambda: fit_panel(reference_fit, "loss", reference_loss),
+            )
+        ],
     )
