@@ -223,6 +223,7 @@ def _add_grade_parser(commands) -> _Parser:
     grade.add_argument(
         "--exercise", metavar="NAME", help="the exercise (01..07); wins over the notebooks' own"
     )
+    _add_exercises_flag(grade)
     grade.add_argument(
         "--roster", metavar="FILE.csv", help="CSV of 'pattern,student_id': who handed in what"
     )
@@ -256,8 +257,31 @@ def _add_exercises_parser(commands) -> _Parser:
     ex.add_argument("--out", metavar="DIR", default="exercises", help="student notebooks")
     ex.add_argument("--solutions", metavar="DIR", help="also write the solution notebooks here")
     ex.add_argument("--check", action="store_true", help="only check that they are up to date")
+    _add_exercises_flag(ex)
     ex.set_defaults(func=_exercises)
     return ex
+
+
+def _add_exercises_flag(parser) -> None:
+    parser.add_argument(
+        "--exercises", metavar="DIR", action="append", default=[],
+        help="an instructor's exercise folder (DIR/source, DIR/checks; docs/authoring.md), "
+        "besides the built-in exercises; with 'exercises', the sources and notebooks default to "
+        "DIR/source and DIR",
+    )  # fmt: skip
+
+
+def _use_exercises(folders) -> list[str]:
+    """Register the instructors' exercise folders named by --exercises; their exercises."""
+    from .grading import registry
+
+    names = []
+    for folder in folders:
+        try:
+            names += registry.add_folder(folder)
+        except registry.FolderError as err:
+            raise UsageError(f"--exercises: {err}") from None
+    return names
 
 
 def _add_bench_parser(commands) -> _Parser:
@@ -724,6 +748,7 @@ def _grade(args: argparse.Namespace) -> int:
         raise UsageError(f"--submission-timeout: expected at least --timeout, got {budget!r}")
     memory = _flag_count("--memory", args.memory, minimum=256)
     jobs = _flag_count("--jobs", args.jobs)
+    _use_exercises(args.exercises)
     exercise = None
     if args.exercise:
         try:
@@ -741,6 +766,9 @@ def _grade(args: argparse.Namespace) -> int:
         if kind is None:
             raise UsageError(f"no sandbox for the submissions: {why}; --no-sandbox grades without")
         options.sandbox = kind
+    if options.sandbox == "uid":  # an exercise folder holds references: not for the sandbox user
+        for folder in registry.FOLDERS:
+            sandbox.lock_down(folder)
     if args.gradescope:  # one submission, in Gradescope's container
         source = Path(args.submissions[0]) if args.submissions else Path("/autograder/submission")
         out = Path(args.out if args.out != "grades" else "/autograder/results")
@@ -784,8 +812,19 @@ def _grade(args: argparse.Namespace) -> int:
 
 
 def _exercises(args: argparse.Namespace) -> int:
-    from .grading import notebooks
+    from .grading import notebooks, registry
 
+    if args.exercises:  # an instructor's folder: its sources and notebooks by default
+        if args.source == "exercises/source":
+            args.source = str(Path(args.exercises[0]) / "source")
+        if args.out == "exercises":
+            args.out = args.exercises[0]
+    names = _use_exercises(args.exercises)
+    unknown = [p.stem for p in sorted(Path(args.source).glob("*.py"))
+               if args.exercises and p.stem not in registry.EXERCISES]  # fmt: skip
+    if unknown:
+        raise UsageError(f"--exercises: no checks module registers {', '.join(unknown)} "
+                         f"(registered: {', '.join(names)})")  # fmt: skip
     try:
         built = notebooks.build(Path(args.source), Path(args.out))
         stale = notebooks.stale(Path(args.source), Path(args.out))

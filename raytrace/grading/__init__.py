@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from . import registry
 from .core import Check, Failure, Mistake, Question, QuestionResult, run_question
 from .registry import EXERCISES, QUESTIONS, exercise, question
 
@@ -32,19 +33,30 @@ def _seconds() -> float:
     return float(os.environ.get(SECONDS_ENV, "60"))
 
 
+def _found(lookup, name: str):
+    """``lookup(name)``; for a name no exercise registers yet, after looking for the course's
+    exercise folder (``registry.discover``: ``RAYTRACE_EXERCISES``, the notebook's folder and
+    those above it)."""
+    try:
+        return lookup(name)
+    except KeyError:
+        registry.discover()
+        return lookup(name)
+
+
 def check(name: str, answer: Any) -> None:
     """Run question ``name``'s checks on ``answer`` and print the feedback (the check cell).
     Prints rather than returns, so the feedback shows wherever the call sits in its cell."""
     if grading():  # the grader scores the whole notebook once, at its end
         return
-    print(run_question(question(name), answer, seconds_per_check=_seconds()).feedback())
+    print(run_question(_found(question, name), answer, seconds_per_check=_seconds()).feedback())
 
 
 def run_exercise(exercise_name: str, namespace: dict) -> list[QuestionResult]:
     """Every question of an exercise, scored on the functions of a notebook's namespace."""
     return [
         run_question(q, namespace.get(q.name), seconds_per_check=_seconds())
-        for q in exercise(exercise_name)
+        for q in _found(exercise, exercise_name)
     ]
 
 

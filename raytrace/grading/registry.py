@@ -11,12 +11,32 @@ What a student's kernel may use while the grader runs an exercise is derived fro
   nothing: the references and the checks are never inside the sandbox.
 
 A question's ``allowed`` keeps a module or function whole for its exercise.
+
+A course adds exercises without forking: a folder with one notebook source and one checks module
+per exercise, registered once in the folder's ``checks/__init__.py`` (``docs/authoring.md``)::
+
+    my-course/
+        source/08-aim-the-camera.py      the notebook source, solutions marked (instructors only)
+        checks/__init__.py               MODULES = ("ex08_aim_the_camera",)
+        checks/ex08_aim_the_camera.py    EXERCISE, QUESTIONS, ANSWERS, as ex01_camera_basis.py
+
+:func:`add_folder` registers such a folder here (``raytrace grade --exercises DIR`` and
+``raytrace exercises --exercises DIR`` call it; the held-back library of its exercises follows
+from their questions as for the built-in ones). A student's check cell finds it with
+:func:`discover`: a folder named in ``RAYTRACE_EXERCISES``, or the notebook's folder or one above
+it. The checks module holds references: it is grader-side, like the package's own, and the
+sandbox never sees it (the view is built from the installed package only).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib
+import importlib.util
+import os
+import sys
+from pathlib import Path
 
 from .core import Question
 
@@ -37,6 +57,115 @@ QUESTIONS: dict[str, Question] = {q.name: q for qs in EXERCISES.values() for q i
 # The written answers each exercise asks for (``# %% [answer] ID`` cells): the grader collects
 # these ids and no others.
 ANSWERS: dict[str, tuple[str, ...]] = {m.EXERCISE: tuple(getattr(m, "ANSWERS", ())) for m in _MODULES}
+# The instructors' exercise folders registered so far (resolved), and the checks modules of
+# each exercise that came from one: ``{exercise: module}``.
+FOLDERS: list[Path] = []
+FROM_FOLDERS: dict[str, object] = {}
+EXERCISES_ENV = "RAYTRACE_EXERCISES"  # folders a student's check cells look in (os.pathsep)
+
+
+class FolderError(ValueError):
+    """An exercise folder that cannot be registered (names the folder and what is wrong)."""
+
+
+def add_folder(folder: str | os.PathLike) -> tuple[str, ...]:
+    """Register the exercises of an instructor's folder (see the module's docstring); returns
+    their names. The registry's dicts are updated in place, so every module that imported them
+    sees the new exercises. Registering the same folder again does nothing."""
+    root = Path(folder).resolve()
+    checks = root / "checks"
+    if root in FOLDERS:
+        return tuple(e for e, m in FROM_FOLDERS.items() if Path(m.__file__).parent == checks)
+    if not (checks / "__init__.py").is_file():
+        raise FolderError(f"{folder}: no checks/__init__.py (an exercise folder holds checks/ "
+                          "and source/)")  # fmt: skip
+    package = "raytrace_exercises_" + hashlib.sha256(str(root).encode()).hexdigest()[:12]
+    spec = importlib.util.spec_from_file_location(package, checks / "__init__.py",
+                                                  submodule_search_locations=[str(checks)])  # fmt: skip
+    init = importlib.util.module_from_spec(spec)
+    sys.modules[package] = init
+    try:
+        spec.loader.exec_module(init)
+        names = tuple(getattr(init, "MODULES", ()))
+        if not names or not all(isinstance(n, str) for n in names):
+            raise FolderError(f"{checks / '__init__.py'}: MODULES should name the checks modules, "
+                              "e.g. MODULES = ('ex08_aim_the_camera',)")  # fmt: skip
+        modules = [importlib.import_module(f"{package}.{name}") for name in names]
+    except FolderError:
+        sys.modules.pop(package, None)
+        raise
+    except Exception as err:
+        sys.modules.pop(package, None)
+        raise FolderError(f"{checks}: {type(err).__name__}: {err}") from err
+    _register(modules, checks)
+    FOLDERS.append(root)
+    return tuple(m.EXERCISE for m in modules)
+
+
+def _register(modules, checks: Path) -> None:
+    """Add the exercises of ``modules`` to the registry, all or none (a clash names both)."""
+    seen_exercises, seen_questions = set(EXERCISES), set(QUESTIONS)
+    for module in modules:
+        for attribute in ("EXERCISE", "QUESTIONS"):
+            if not hasattr(module, attribute):
+                raise FolderError(f"{module.__file__}: no {attribute}")
+        if module.EXERCISE in seen_exercises:
+            raise FolderError(f"{module.__file__}: exercise {module.EXERCISE!r} is already "
+                              "registered")  # fmt: skip
+        seen_exercises.add(module.EXERCISE)
+        for q in module.QUESTIONS:
+            if q.name in seen_questions:
+                owner = QUESTIONS[q.name].exercise if q.name in QUESTIONS else "this folder"
+                raise FolderError(f"{module.__file__}: question {q.name!r} is already registered "
+                                  f"(by {owner})")  # fmt: skip
+            if q.exercise != module.EXERCISE:
+                raise FolderError(f"{module.__file__}: question {q.name!r} says it belongs to "
+                                  f"{q.exercise!r}, the module to {module.EXERCISE!r}")  # fmt: skip
+            seen_questions.add(q.name)
+    for module in modules:
+        EXERCISES[module.EXERCISE] = tuple(module.QUESTIONS)
+        QUESTIONS.update({q.name: q for q in module.QUESTIONS})
+        ANSWERS[module.EXERCISE] = tuple(getattr(module, "ANSWERS", ()))
+        FROM_FOLDERS[module.EXERCISE] = module
+    for module in modules:  # a helper's reference must compile where the sandbox runs it
+        for q in module.QUESTIONS:
+            for helper in q.helpers:
+                _check_helper(helper, module)
+
+
+def _check_helper(name: str, module) -> None:
+    from .answer import portable
+
+    reference = QUESTIONS[name].reference if name in QUESTIONS else None
+    if reference is None:
+        raise FolderError(f"{module.__file__}: helper {name!r} has no question with a reference")
+    for global_name, target in portable(reference)["globals"].items():
+        if not (target.startswith(("jax", "numpy", "math")) or (
+                target.split(":")[0] in STUDENT_LIBRARY)):  # fmt: skip
+            raise FolderError(
+                f"{module.__file__}: the reference of {name!r} reads {global_name} "
+                f"({target}), which the sandbox does not have: a reference sent as a helper may "
+                "use only jax, numpy, math and the student's toolbox of raytrace"
+            )
+
+
+def discover(start: str | os.PathLike | None = None) -> None:
+    """For a student's own check cells: register the exercise folders named in
+    ``RAYTRACE_EXERCISES`` and the first folder, from ``start`` (the working folder: the
+    notebook's) up, that holds ``checks/__init__.py`` naming its ``MODULES``. (The grader
+    registers only the folders it is given.)"""
+    for folder in filter(None, os.environ.get(EXERCISES_ENV, "").split(os.pathsep)):
+        add_folder(folder)
+    here = Path(start or Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        init = folder / "checks" / "__init__.py"
+        try:
+            found = init.is_file() and "MODULES" in init.read_text(encoding="utf-8")
+        except OSError:
+            found = False
+        if found:
+            add_folder(folder)
+            return
 
 # The modules a student's function may use while the grader runs it (less what ``holds_back``
 # names). Every other module of the package is held back whole.
