@@ -1,7 +1,7 @@
 """The command line: ``raytrace render [SCENE] [flags]``, ``raytrace batch [SCENE] [flags]``.
 
 Argument parsing, validation and exit codes only; the work is done by library functions
-(``scene.builtin_scene``/``load_scene``, ``Scene.with_camera``, ``render.render_with_stats``,
+(``scene.builtin_scene``/``load_scene``, ``Scene.with_camera``, ``rendering.render_with_stats``,
 ``image.save_png``/``save_linear``). Exit status: 0 done, 2 bad input (one line on stderr, nothing
 written), 1 an output could not be written, 130 interrupted.
 """
@@ -25,14 +25,15 @@ from .batch import (
     linear_formats,
     make_manifest,
     orbit_settings,
-    render_views,
+    render_batch,
+    stack_cameras,
     write_frames,
 )
 from .cache import enable_compilation_cache
 from .files import write_atomic
 from .image import save_linear, save_png
 from .progress import TerminalLine, per_second
-from .render import render_with_stats
+from .rendering import render_with_stats
 from .scene import (
     BUILTIN_SCENES,
     DEFAULT_SCENE,
@@ -41,6 +42,8 @@ from .scene import (
     builtin_scene,
     load_scene,
 )
+from .validate import whole_at_least
+from .world import camera_from_settings
 
 PRECISIONS = ("float32", "float64")
 
@@ -158,6 +161,7 @@ def _build_parser() -> tuple[_Parser, dict[str, _Parser]]:
         _add_stress_parser(commands),
         _add_grade_parser(commands),
         _add_exercises_parser(commands),
+        _add_kit_parser(commands),
     ]
     return parser, {p.prog.split()[-1]: p for p in built}
 
@@ -225,8 +229,20 @@ def _add_grade_parser(commands) -> _Parser:
     )
     _add_exercises_flag(grade)
     grade.add_argument(
-        "--roster", metavar="FILE.csv", help="CSV of 'pattern,student_id': who handed in what"
-    )
+        "--roster", metavar="FILE.csv",
+        help="who handed in what: a Canvas gradebook export (its file comes back in OUT with the "
+        "assignment's column filled, matched by the user ids of Canvas's submission downloads), "
+        "or a CSV of 'pattern,student_id' rows",
+    )  # fmt: skip
+    grade.add_argument(
+        "--canvas-column", metavar="'TITLE (ID)'",
+        help="the Canvas gradebook's assignment column to fill (default: the one naming the exercise)",
+    )  # fmt: skip
+    grade.add_argument(
+        "--marks", metavar="FILE.csv",
+        help="the written answers' marks (OUT/marks.csv, filled in); with --resume only the "
+        "reports are written again",
+    )  # fmt: skip
     grade.add_argument(
         "--resume", action="store_true",
         help="keep the results already in OUT for submissions whose content has not changed",
@@ -253,8 +269,15 @@ def _add_exercises_parser(commands) -> _Parser:
         "solutions replaced by `raise NotImplementedError()`, outputs cleared. --check only "
         "reports stale notebooks (exit status 1); --solutions DIR also writes the solved ones.",
     )
-    ex.add_argument("--source", metavar="DIR", default="exercises/source", help="sources")
-    ex.add_argument("--out", metavar="DIR", default="exercises", help="student notebooks")
+    ex.add_argument("--source", metavar="DIR", default="exercises/source",
+                    help="the exercise sources, with their solutions (exercises/source)")  # fmt: skip
+    ex.add_argument("--out", metavar="DIR", default="exercises",
+                    help="where the student notebooks go (exercises; made if missing)")  # fmt: skip
+    ex.add_argument(
+        "--install-source", metavar="SPEC",
+        help="what each notebook's setup cell installs raytrace from where it is missing (Colab): "
+        "anything pip installs, e.g. your course's repository (git+https://...) or a wheel's URL",
+    )  # fmt: skip
     ex.add_argument("--solutions", metavar="DIR", help="also write the solution notebooks here")
     ex.add_argument("--check", action="store_true", help="only check that they are up to date")
     _add_exercises_flag(ex)
@@ -282,6 +305,28 @@ def _use_exercises(folders) -> list[str]:
         except registry.FolderError as err:
             raise UsageError(f"--exercises: {err}") from None
     return names
+
+
+def _add_kit_parser(commands) -> _Parser:
+    kit = commands.add_parser(
+        "gradescope-kit",
+        allow_abbrev=False,
+        help="the zip a Gradescope assignment uploads: setup.sh, run_autograder, the pin, a wheel",
+        description="Write KIT.zip for exercise NN: setup.sh (a Python raytrace supports, a venv, "
+        "this raytrace as a wheel under the course pin), run_autograder (grades the submission "
+        "with the sandbox the container allows) and the course pin. The wheel holds no exercise "
+        "sources, so the image holds no solution.",
+    )
+    kit.add_argument("exercise", metavar="NN", help="the exercise (01..07)")
+    kit.add_argument("--out", metavar="KIT.zip", required=True, help="the zip to write")
+    kit.add_argument("--timeout", metavar="SECONDS", default="60",
+                     help="CPU seconds each cell and call may use (60)")  # fmt: skip
+    kit.add_argument(
+        "--submission-timeout", metavar="SECONDS", default="540",
+        help="the most one submission may take (540: inside Gradescope's default 600)",
+    )  # fmt: skip
+    kit.set_defaults(func=_kit)
+    return kit
 
 
 def _add_bench_parser(commands) -> _Parser:
@@ -426,9 +471,10 @@ def _flag_count(flag: str, text: str, minimum: int = 1) -> int:
     n = _flag_whole(flag, text)
     if isinstance(n, float) and n.is_integer():
         n = int(n)
-    if isinstance(n, float) or n < minimum:
-        raise UsageError(f"{flag}: expected a whole number >= {minimum}, got {text!r}")
-    return n
+    try:
+        return whole_at_least(flag, n, minimum)  # the library's one rule
+    except ValueError:
+        raise UsageError(f"{flag}: expected a whole number >= {minimum}, got {text!r}") from None
 
 
 def _flag_whole(flag: str, text: str) -> int | float:
@@ -637,10 +683,13 @@ def _batch(args: argparse.Namespace) -> int:
 
     camera = scene.camera
     progress = TerminalLine(sys.stderr) if args.progress or sys.stderr.isatty() else None
-    try:  # more than 2^31 samples: render_views splits the work into calls by itself
-        images, seconds, stats = render_views(
-            settings, scene, seed, camera.samples_per_pixel, camera.max_depth, progress=progress
-        )
+    try:  # more than 2^31 samples: render_batch splits the work into calls by itself
+        cameras = stack_cameras([camera_from_settings(s) for s in settings])
+        images, stats = render_batch(
+            cameras, scene, jax.random.key(seed), camera.samples_per_pixel, camera.max_depth,
+            progress=progress, with_stats=True,
+        )  # fmt: skip
+        seconds = stats.frame_seconds
     except ValueError as err:  # a render the library refuses
         raise UsageError(str(err)) from None
     except KeyboardInterrupt:
@@ -786,12 +835,27 @@ def _grade(args: argparse.Namespace) -> int:
     for flag, value in (("--json", args.json), ("--csv", args.csv)):
         if value:
             _check_output(flag, Path(value))
+    from .grading import canvas, marks
+
     roster = Path(args.roster) if args.roster else None
     if roster is not None:
         try:
-            submissions.read_roster(roster)
-        except (OSError, submissions.RosterError) as err:
+            if canvas.is_gradebook(roster):
+                book = canvas.read(roster)
+                if exercise is not None:
+                    book.column_for(exercise, args.canvas_column)
+            else:
+                submissions.read_roster(roster)
+        except (OSError, submissions.RosterError, canvas.CanvasError) as err:
             raise UsageError(f"--roster: {err}") from None
+    elif args.canvas_column:
+        raise UsageError("--canvas-column needs --roster with a Canvas gradebook export")
+    marks_file = Path(args.marks) if args.marks else None
+    if marks_file is not None:
+        try:
+            marks.read(marks_file)
+        except marks.MarksError as err:
+            raise UsageError(f"--marks: {err}") from None
     if not submissions.find(args.submissions):
         raise UsageError(f"no notebooks (*.ipynb) in {', '.join(args.submissions)}")
 
@@ -804,10 +868,14 @@ def _grade(args: argparse.Namespace) -> int:
         args.submissions, out, options, jobs=int(jobs), roster=roster, resume=args.resume,
         json_path=Path(args.json) if args.json else None,
         csv_path=Path(args.csv) if args.csv else None, progress=progress,
+        marks_file=marks_file, canvas_column=args.canvas_column,
     )  # fmt: skip
     print(reports.class_table(subs))
-    print(f"graded {len(subs)} in {written['seconds']:.1f} s; wrote "
-          f"{written['feedback']}/, {written['csv']}, {written['json']}, {written['canvas']}")  # fmt: skip
+    for warning in written["warnings"]:
+        print(f"raytrace: warning: --marks: {warning}", file=sys.stderr)
+    files = [f"{written['feedback']}/", str(written["csv"]), str(written["json"])]
+    files += [str(written[k]) for k in ("marks", "canvas") if k in written and written[k].exists()]
+    print(f"graded {len(subs)} in {written['seconds']:.1f} s; wrote {', '.join(files)}")
     return 1 if any(s.status == "error" for s in subs) else 0
 
 
@@ -820,20 +888,28 @@ def _exercises(args: argparse.Namespace) -> int:
         if args.out == "exercises":
             args.out = args.exercises[0]
     names = _use_exercises(args.exercises)
-    unknown = [p.stem for p in sorted(Path(args.source).glob("*.py"))
+    source, out, install = Path(args.source), Path(args.out), args.install_source
+    if not source.is_dir() or not any(source.glob("*.py")):
+        raise UsageError(
+            f"--source: no exercise sources (*.py) in {str(source)!r}: an installed raytrace "
+            "carries none (they hold the solutions); pass --source DIR, your course's "
+            "exercises/source"
+        )
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} is not a folder")
+    unknown = [p.stem for p in sorted(source.glob("*.py"))
                if args.exercises and p.stem not in registry.EXERCISES]  # fmt: skip
     if unknown:
         raise UsageError(f"--exercises: no checks module registers {', '.join(unknown)} "
                          f"(registered: {', '.join(names)})")  # fmt: skip
     try:
-        built = notebooks.build(Path(args.source), Path(args.out))
-        stale = notebooks.stale(Path(args.source), Path(args.out))
+        built = notebooks.build(source, out, install=install)
+        stale = notebooks.stale(source, out, install=install)
         if args.check:
             for path in stale:
                 print(f"stale: {path} (run: raytrace exercises)")
             return 1 if stale else 0
-        if not Path(args.out).is_dir():
-            raise UsageError(f"--out: folder {args.out!r} does not exist")
+        out.mkdir(parents=True, exist_ok=True)
         for path, text in built.items():
             if path in stale:
                 write_atomic(path, text.encode())
@@ -841,12 +917,35 @@ def _exercises(args: argparse.Namespace) -> int:
         if args.solutions:
             folder = Path(args.solutions)
             folder.mkdir(parents=True, exist_ok=True)
-            for path, text in notebooks.build(Path(args.source), folder, solution=True).items():
+            for path, text in notebooks.build(source, folder, solution=True, install=install).items():
                 write_atomic(path, text.encode())
                 print(f"wrote {path}")
     except notebooks.SourceError as err:
         raise UsageError(str(err)) from None
-    print(f"{len(built)} student notebooks up to date in {args.out}")
+    where = f", installing raytrace from {install}" if install else ""
+    print(f"{len(built)} student notebooks up to date in {out}{where}")
+    return 0
+
+
+def _kit(args: argparse.Namespace) -> int:
+    from .grading import kit, registry
+
+    try:
+        exercise = registry.exercise(args.exercise)[0].exercise
+    except KeyError as err:
+        raise UsageError(f"exercise: {err.args[0]}") from None
+    timeout = _flag_float("--timeout", args.timeout)
+    budget = _flag_float("--submission-timeout", args.submission_timeout)
+    if not timeout > 0 or not budget >= timeout:
+        raise UsageError("--submission-timeout: expected at least --timeout, and --timeout > 0")
+    out = Path(args.out)
+    if out.suffix != ".zip":
+        raise UsageError(f"--out: expected a .zip file, got {args.out!r}")
+    if not out.parent.is_dir():
+        raise UsageError(f"--out: folder {str(out.parent)!r} does not exist")
+    kit.build(exercise, out, timeout=timeout, budget=budget)
+    print(f"wrote {out}: upload it as the autograder of {exercise} (setup.sh, run_autograder, "
+          "course.txt and the raytrace wheel at its top)")
     return 0
 
 
