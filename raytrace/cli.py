@@ -815,9 +815,6 @@ def _grade(args: argparse.Namespace) -> int:
         if kind is None:
             raise UsageError(f"no sandbox for the submissions: {why}; --no-sandbox grades without")
         options.sandbox = kind
-    if options.sandbox == "uid":  # an exercise folder holds references: not for the sandbox user
-        for folder in registry.FOLDERS:
-            sandbox.lock_down(folder)
     if args.gradescope:  # one submission, in Gradescope's container
         source = Path(args.submissions[0]) if args.submissions else Path("/autograder/submission")
         out = Path(args.out if args.out != "grades" else "/autograder/results")

@@ -280,8 +280,8 @@ SYMPTOMS = [
      r"the viewport's width over its height is 0\.56"),
     ("02-field-of-view", "image_height_for",
      [("max(1, int(image_width / aspect_ratio))", "max(1, image_width / aspect_ratio)")],
-     r"for image_width=400, aspect_ratio=1.778 it returned 225.0, a float: a height in pixels "
-     r"should be an int"),
+     (r"for image_width=400, aspect_ratio=1.778 it returned 225.0, a float: a height in pixels "
+     r"should be an int")),
     ("02-field-of-view", "image_height_for",
      [("int(image_width / aspect_ratio)", "int(image_width * aspect_ratio)")],
      r"711 rows for image_width=400, aspect_ratio=1.778: that makes the aspect ratio 0.5626",
@@ -312,8 +312,8 @@ SYMPTOMS = [
     ("04-get-ray", "sample_square",
      [("jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5)",
        "jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5) ** 3 * 4")],
-     r"the first offset \(across\) is not spread evenly over the range it covers: \d+% of its "
-     r"values fall in the \w+ tenth from the left of that range"),
+     (r"the first offset \(across\) is not spread evenly over the range it covers: \d+% of its "
+     r"values fall in the \w+ tenth from the left of that range")),
     ("04-get-ray", "get_ray", [("(j + offset[1])", "(j + 0.0)")],
      r"rays for pixel \(i=3, j=2\): the jitter down \(in pixels\) is always -?0: nothing varies"),
     ("04-get-ray", "get_ray",

@@ -189,9 +189,9 @@ def test_a_failing_function_gets_a_panel_not_an_exception(monkeypatch):
 # the renderer's minute of compiling is not spent. The real renderer draws every picture in
 # tests/test_notebooks.py.
 
-from test_exercises import MISTAKES, SOURCE, namespace  # noqa: E402
+from test_exercises import MISTAKES, SOURCE, namespace
 
-from raytrace.grading import notebooks  # noqa: E402
+from raytrace.grading import notebooks
 
 # A correct answer with other random numbers: how much a picture of random draws varies.
 OTHER_DRAWS = {
@@ -276,7 +276,7 @@ def drawn(exercise: str, question: str, ns: dict, monkeypatch) -> list[np.ndarra
 
     monkeypatch.setattr(plt, "show", capture)
     with jax.debug_key_reuse(False):  # as in a student's notebook
-        eval(picture_call(exercise, question), {**vars(pictures), **ns})  # noqa: S307 - the cell
+        eval(picture_call(exercise, question), {**vars(pictures), **ns})
     assert panels
     return panels
 

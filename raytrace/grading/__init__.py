@@ -41,7 +41,12 @@ def _found(lookup, name: str):
         return lookup(name)
     except KeyError:
         registry.discover()
+    try:
         return lookup(name)
+    except KeyError as err:
+        raise KeyError(f"{err.args[0]}. A course's own exercise is found from its folder (the one "
+                       f"holding checks/): open the notebook there, or name the folder in "
+                       f"{registry.EXERCISES_ENV}") from None  # fmt: skip
 
 
 def check(name: str, answer: Any) -> None:

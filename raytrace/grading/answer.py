@@ -278,9 +278,12 @@ def _forbidden(exercise_name: str) -> tuple[types.FunctionType, ...]:  # "": eve
     from . import registry
 
     held = registry.held_back(exercise_name)
+    # A course's own checks modules (``--exercises``) hold references as the package's do.
+    courses = [m.__name__ for m in registry.FROM_FOLDERS.values()]
     references = {m.__name__ for m in registry._MODULES} | set(registry.GRADING_REFERENCES)
+    references |= set(courses)
     found = []
-    for name in library_modules():
+    for name in [*library_modules(), *courses]:
         if name.startswith("raytrace.grading") and name not in references:
             continue
         try:

@@ -91,15 +91,35 @@ def add_folder(folder: str | os.PathLike) -> tuple[str, ...]:
             raise FolderError(f"{checks / '__init__.py'}: MODULES should name the checks modules, "
                               "e.g. MODULES = ('ex08_aim_the_camera',)")  # fmt: skip
         modules = [importlib.import_module(f"{package}.{name}") for name in names]
-    except FolderError:
-        sys.modules.pop(package, None)
-        raise
+        _register(modules, checks)  # all or nothing: it checks before it adds
     except Exception as err:
-        sys.modules.pop(package, None)
+        for loaded in [m for m in sys.modules if m == package or m.startswith(package + ".")]:
+            del sys.modules[loaded]
+        if isinstance(err, FolderError):
+            raise
         raise FolderError(f"{checks}: {type(err).__name__}: {err}") from err
-    _register(modules, checks)
     FOLDERS.append(root)
+    from .answer import _forbidden
+
+    _forbidden.cache_clear()  # the folder's references are forbidden to an answer too
     return tuple(m.EXERCISE for m in modules)
+
+
+def forget_folders() -> None:
+    """Undo every :func:`add_folder`: the registry holds the built-in exercises alone again (a
+    test's clean-up; a grader that is handed another course's folder)."""
+    from .answer import _forbidden
+
+    for name, module in FROM_FOLDERS.items():
+        for q in EXERCISES.pop(name, ()):
+            QUESTIONS.pop(q.name, None)
+        ANSWERS.pop(name, None)
+        package = module.__name__.rpartition(".")[0]
+        for loaded in [m for m in sys.modules if m == package or m.startswith(package + ".")]:
+            del sys.modules[loaded]
+    FROM_FOLDERS.clear()
+    FOLDERS.clear()
+    _forbidden.cache_clear()
 
 
 def _register(modules, checks: Path) -> None:
@@ -122,21 +142,22 @@ def _register(modules, checks: Path) -> None:
                 raise FolderError(f"{module.__file__}: question {q.name!r} says it belongs to "
                                   f"{q.exercise!r}, the module to {module.EXERCISE!r}")  # fmt: skip
             seen_questions.add(q.name)
+    known = {**QUESTIONS, **{q.name: q for m in modules for q in m.QUESTIONS}}
+    for module in modules:  # a helper's reference must compile where the sandbox runs it
+        for q in module.QUESTIONS:
+            for helper in q.helpers:
+                _check_helper(helper, module, known)
     for module in modules:
         EXERCISES[module.EXERCISE] = tuple(module.QUESTIONS)
         QUESTIONS.update({q.name: q for q in module.QUESTIONS})
         ANSWERS[module.EXERCISE] = tuple(getattr(module, "ANSWERS", ()))
         FROM_FOLDERS[module.EXERCISE] = module
-    for module in modules:  # a helper's reference must compile where the sandbox runs it
-        for q in module.QUESTIONS:
-            for helper in q.helpers:
-                _check_helper(helper, module)
 
 
-def _check_helper(name: str, module) -> None:
+def _check_helper(name: str, module, known: dict) -> None:
     from .answer import portable
 
-    reference = QUESTIONS[name].reference if name in QUESTIONS else None
+    reference = known[name].reference if name in known else None
     if reference is None:
         raise FolderError(f"{module.__file__}: helper {name!r} has no question with a reference")
     for global_name, target in portable(reference)["globals"].items():
@@ -236,7 +257,7 @@ def exercise(name: str) -> tuple[Question, ...]:
     if name in EXERCISES:
         return EXERCISES[name]
     for key, questions in EXERCISES.items():
-        if name.isdigit() and int(key[:2]) == int(name):
+        if name.isdigit() and key[:2].isdigit() and int(key[:2]) == int(name):
             return questions
     known = ", ".join(EXERCISES)
     raise KeyError(f"unknown exercise {name!r}; the exercises are {known}")

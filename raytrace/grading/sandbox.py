@@ -126,11 +126,20 @@ def _package() -> Path:
     return Path(raytrace.__file__).resolve().parent
 
 
+def _course_folders() -> list[Path]:
+    """The instructors' exercise folders the grader registered (``--exercises``): each holds
+    a checks module and solutions, as the package does."""
+    from .registry import FOLDERS
+
+    return list(FOLDERS)
+
+
 def _hidden() -> list[Path]:
-    """The grader's own package, where a read-only bind would otherwise show it."""
-    package = _package()
-    shown = [p for p in _readonly_paths() if p == package or p in package.parents]
-    return [package] if shown else []
+    """The grader's own package and the course's exercise folders, where a read-only bind would
+    otherwise show them."""
+    readonly = _readonly_paths()
+    return [p for p in (_package(), *_course_folders())
+            if any(q == p or q in p.parents for q in readonly)]  # fmt: skip
 
 
 def _environment(view: str, home: str, tmp: str) -> dict[str, str]:
@@ -376,9 +385,10 @@ class Sandbox:
 def answer_holders() -> list[Path]:
     """What a submission must not read in uid mode: the grader's package (the references and
     checks), the exercise sources beside a checkout's package, and Gradescope's autograder
-    source folder (the kit, with its wheel)."""
+    source folder (the kit, with its wheel), and the course's exercise folders (``--exercises``:
+    their checks and solutions)."""
     package = _package()
-    found = [package, package.parent / "exercises", Path("/autograder/source")]
+    found = [package, package.parent / "exercises", Path("/autograder/source"), *_course_folders()]
     return [p for p in found if p.exists()]
 
 

@@ -21,6 +21,10 @@ ANSWERS = ()  # no written answers
 IMAGE_WIDTH, IMAGE_HEIGHT = 400, 225
 FILL, TOLERANCE = 0.5, 0.01  # the sphere's share of the picture's height: 49% to 51%
 BOOK = ((3.0, 2.0, 4.0), (0.0, 0.0, -1.0), 0.5)  # lookfrom, the sphere's centre, its radius
+# A sphere seen from close by, below and to the side: the tangent and the angle part ways there
+# (far away they agree to within the tolerance), and lookat's three coordinates all matter.
+NEAR = ((0.4, -0.3, 0.2), (-0.4, 0.5, -1.0), 0.9)
+CASES = (BOOK, NEAR)
 
 
 def reference(lookfrom, center, radius):
@@ -65,8 +69,11 @@ def fill(case, vfov) -> float:
 
 def _expect_centred(fn, case):
     lookat, vfov = _settings(fn, case)
+    if not np.all(np.isfinite(lookat)) or np.allclose(lookat, case[0]):
+        raise Failure(f"{_where(case)} lookat is {fmt(lookat)}: the camera at {fmt(case[0])} "
+                      "looks in no direction")
     x, y, depth = centre_pixel(case, lookat, vfov)
-    if depth <= 0:
+    if not depth > 0:
         raise Failure(f"{_where(case)} the camera looks away from the sphere")
     if math.hypot(x - IMAGE_WIDTH / 2, y - IMAGE_HEIGHT / 2) > 0.5:
         raise Failure(f"{_where(case)} the sphere's centre lands at pixel ({x:.1f}, {y:.1f}); "
@@ -79,7 +86,7 @@ def _expect_fill(fn, case):
         raise Failure(f"{_where(case)} vfov is {fmt(vfov)} degrees: a view must be wider than 0 "
                       "and narrower than 180")
     share = fill(case, vfov)
-    if abs(share - FILL) > TOLERANCE:
+    if not abs(share - FILL) <= TOLERANCE:
         raise Failure(f"{_where(case)} the sphere fills {share:.1%} of the picture's height, "
                       f"outside {FILL - TOLERANCE:.0%} to {FILL + TOLERANCE:.0%}")
 
@@ -89,11 +96,13 @@ def check_returns(fn):
 
 
 def check_centred(fn):
-    _expect_centred(fn, BOOK)
+    for case in CASES:
+        _expect_centred(fn, case)
 
 
 def check_fill(fn):
-    _expect_fill(fn, BOOK)
+    for case in CASES:
+        _expect_fill(fn, case)
 
 
 def check_random(fn):
@@ -122,11 +131,11 @@ def vfov_in_radians(fn):
 
 def angle_not_tangent(fn):
     try:
-        vfov = _settings(fn, BOOK)[1]
+        vfov = _settings(fn, NEAR)[1]  # near: there the two differ by far more than 1%
     except Exception:  # noqa: BLE001
         return False
-    distance = math.dist(BOOK[0], BOOK[1])
-    return abs(vfov - 2 * math.degrees(math.asin(BOOK[2] / distance)) / FILL) < 0.01 * vfov
+    distance = math.dist(NEAR[0], NEAR[1])
+    return abs(vfov - 2 * math.degrees(math.asin(NEAR[2] / distance)) / FILL) < 0.01 * vfov
 
 
 QUESTIONS = (
@@ -136,8 +145,9 @@ QUESTIONS = (
         "Aim the camera: a sphere centred, filling half the picture",
         (
             Check("returns lookat and vfov", 1, check_returns),
-            Check("the sphere's centre lands in the middle of the picture", 2, check_centred),
-            Check("the sphere fills half of the picture's height", 2, check_fill),
+            Check("the sphere's centre lands in the middle of the picture (far and near)", 2,
+                  check_centred),
+            Check("the sphere fills half of the picture's height (far and near)", 2, check_fill),
             Check("10 random spheres", 1, check_random, hidden=True),
         ),
         (
