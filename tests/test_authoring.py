@@ -90,6 +90,10 @@ def test_its_check_cells_find_the_folder_and_each_slip_costs_one_property(course
         out = capsys.readouterr().out
         assert "aim_at_sphere): 4 / 6 points" in out, (slip, out)  # at most half lost
         assert hints[slip] in out, (slip, out)
+    # The course's reference is the library's answer there, as the package's references are.
+    module = next(m for m in registry.FROM_FOLDERS.values() if m.EXERCISE == EXERCISE)
+    check("aim_at_sphere", lambda *args: module.reference(*args))
+    assert "0 / 6 points" in (out := capsys.readouterr().out) and "hands its work" in out, out
 
 
 def test_a_notebook_outside_the_folder_is_told_where_its_checks_are_looked_for(tmp_path,

@@ -164,6 +164,7 @@ QUESTIONS = (
                 angle_not_tangent,
             ),
         ),
+        reference=reference,
         # Building the library's camera would let a function search for the answer; the
         # exercise asks for it worked out. The grader's sandbox holds it back while it runs.
         holds_back=("raytrace.camera.initialize",),
