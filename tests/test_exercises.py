@@ -834,7 +834,7 @@ def mistake_table() -> str:
     ``.venv/bin/python tests/test_exercises.py``."""
     rows = ["| exercise | question | mistake (edit to the solution) | points | first line of feedback |",
             "|---|---|---|---|---|"]  # fmt: skip
-    for exercise, name, edits, label in [*MISTAKES, *SYMPTOMS]:
+    for exercise, name, edits, label, whole in [(*m, None)[:5] for m in [*MISTAKES, *SYMPTOMS]]:
         result = grade(exercise, namespace(exercise, edits), only=name)[name]
         edit = "; ".join(f"`{old}` -> `{new}`" for old, new in edits)
         edit = edit if len(edit) < 140 else edit[:137] + "..."
@@ -843,8 +843,8 @@ def mistake_table() -> str:
         hint = f" Hint: {result.hints[0]}" if result.hints else ""
         text = f"{first}{hint}".replace("|", "\\|")
         what = f"{named}: {edit}" if named else edit
-        rows.append(f"| {exercise} | {name} | {what.replace('|', '/')} | "
-                    f"{result.points}/{result.max_points} | {text} |")  # fmt: skip
+        points = f"{result.points}/{result.max_points}" + (f" (whole question: {whole})" if whole else "")
+        rows.append(f"| {exercise} | {name} | {what.replace('|', '/')} | {points} | {text} |")
     return "\n".join(rows)
 
 
