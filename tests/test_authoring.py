@@ -104,10 +104,14 @@ def test_a_notebook_outside_the_folder_is_told_where_its_checks_are_looked_for(t
         check("aim_at_sphere", lambda *a: None)
 
 
-def test_the_course_folder_is_kept_from_the_sandbox_like_the_package(course):
+def test_the_course_folder_is_kept_from_the_sandbox_like_the_package(course, monkeypatch):
     registry.add_folder(course)
-    assert course.resolve() in sandbox.answer_holders()  # uid mode locks it down
     assert registry.FOLDERS == [course.resolve()]
+    assert course.resolve() in sandbox.answer_holders()  # uid mode locks it down
+    assert course.resolve() not in sandbox._hidden()  # bwrap, unshare: never mounted at all
+    # ... and hidden where a read-only bind (a venv, /usr) would show it.
+    monkeypatch.setattr(sandbox, "_readonly_paths", lambda: [course.parent.resolve()])
+    assert course.resolve() in sandbox._hidden()
 
 
 PEEK = '''
