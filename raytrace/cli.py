@@ -227,6 +227,7 @@ def _add_grade_parser(commands) -> _Parser:
     grade.add_argument(
         "--exercise", metavar="NAME", help="the exercise (01..07); wins over the notebooks' own"
     )
+    _add_exercises_flag(grade)
     grade.add_argument(
         "--roster", metavar="FILE.csv",
         help="who handed in what: a Canvas gradebook export (its file comes back in OUT with the "
@@ -279,8 +280,31 @@ def _add_exercises_parser(commands) -> _Parser:
     )  # fmt: skip
     ex.add_argument("--solutions", metavar="DIR", help="also write the solution notebooks here")
     ex.add_argument("--check", action="store_true", help="only check that they are up to date")
+    _add_exercises_flag(ex)
     ex.set_defaults(func=_exercises)
     return ex
+
+
+def _add_exercises_flag(parser) -> None:
+    parser.add_argument(
+        "--exercises", metavar="DIR", action="append", default=[],
+        help="an instructor's exercise folder (DIR/source, DIR/checks; docs/authoring.md), "
+        "besides the built-in exercises; with 'exercises', the sources and notebooks default to "
+        "DIR/source and DIR",
+    )  # fmt: skip
+
+
+def _use_exercises(folders) -> list[str]:
+    """Register the instructors' exercise folders named by --exercises; their exercises."""
+    from .grading import registry
+
+    names = []
+    for folder in folders:
+        try:
+            names += registry.add_folder(folder)
+        except registry.FolderError as err:
+            raise UsageError(f"--exercises: {err}") from None
+    return names
 
 
 def _add_kit_parser(commands) -> _Parser:
@@ -773,6 +797,7 @@ def _grade(args: argparse.Namespace) -> int:
         raise UsageError(f"--submission-timeout: expected at least --timeout, got {budget!r}")
     memory = _flag_count("--memory", args.memory, minimum=256)
     jobs = _flag_count("--jobs", args.jobs)
+    _use_exercises(args.exercises)
     exercise = None
     if args.exercise:
         try:
@@ -852,8 +877,14 @@ def _grade(args: argparse.Namespace) -> int:
 
 
 def _exercises(args: argparse.Namespace) -> int:
-    from .grading import notebooks
+    from .grading import notebooks, registry
 
+    if args.exercises:  # an instructor's folder: its sources and notebooks by default
+        if args.source == "exercises/source":
+            args.source = str(Path(args.exercises[0]) / "source")
+        if args.out == "exercises":
+            args.out = args.exercises[0]
+    names = _use_exercises(args.exercises)
     source, out, install = Path(args.source), Path(args.out), args.install_source
     if not source.is_dir() or not any(source.glob("*.py")):
         raise UsageError(
@@ -863,6 +894,11 @@ def _exercises(args: argparse.Namespace) -> int:
         )
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out: {str(out)!r} is not a folder")
+    unknown = [p.stem for p in sorted(source.glob("*.py"))
+               if args.exercises and p.stem not in registry.EXERCISES]  # fmt: skip
+    if unknown:
+        raise UsageError(f"--exercises: no checks module registers {', '.join(unknown)} "
+                         f"(registered: {', '.join(names)})")  # fmt: skip
     try:
         built = notebooks.build(source, out, install=install)
         stale = notebooks.stale(source, out, install=install)
