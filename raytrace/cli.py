@@ -317,7 +317,8 @@ def _add_kit_parser(commands) -> _Parser:
         "with the sandbox the container allows) and the course pin. The wheel holds no exercise "
         "sources, so the image holds no solution.",
     )
-    kit.add_argument("exercise", metavar="NN", help="the exercise (01..07)")
+    kit.add_argument("exercise", metavar="NN",
+                     help="the exercise (01..07, or one of an --exercises folder)")  # fmt: skip
     kit.add_argument("--out", metavar="KIT.zip", required=True, help="the zip to write")
     kit.add_argument("--timeout", metavar="SECONDS", default="60",
                      help="CPU seconds each cell and call may use (60)")  # fmt: skip
@@ -325,6 +326,7 @@ def _add_kit_parser(commands) -> _Parser:
         "--submission-timeout", metavar="SECONDS", default="540",
         help="the most one submission may take (540: inside Gradescope's default 600)",
     )  # fmt: skip
+    _add_exercises_flag(kit)
     kit.set_defaults(func=_kit)
     return kit
 
@@ -927,6 +929,7 @@ def _exercises(args: argparse.Namespace) -> int:
 def _kit(args: argparse.Namespace) -> int:
     from .grading import kit, registry
 
+    _use_exercises(args.exercises)
     try:
         exercise = registry.exercise(args.exercise)[0].exercise
     except KeyError as err:

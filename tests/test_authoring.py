@@ -159,3 +159,30 @@ def test_the_grader_grades_it_from_the_folder_and_the_sandbox_never_sees_it(cour
         "right": (6, 6), "radians": (4, 6), "peek": (1, 6)}  # fmt: skip
     (feedback,) = [p.read_text() for p in (out / "feedback").glob("radians*.txt")]
     assert "vfov is in degrees" in feedback
+
+
+def test_its_gradescope_kit_carries_the_checks_and_no_source(course, tmp_path):
+    """``gradescope-kit 08 --exercises DIR``: the folder's checks (not its sources) go into the
+    kit; setup.sh puts them where root alone reads them and run_autograder registers them. (The
+    kit itself is built and run end to end in tests/course/gradescope_kit.py.)"""
+    import subprocess
+    import zipfile
+
+    kit = tmp_path / "ex08.zip"
+    assert cli.main(["gradescope-kit", "8", "--exercises", str(course), "--out", str(kit)]) == 0
+    with zipfile.ZipFile(kit) as z:
+        names = set(z.namelist())
+        course_files = {n for n in names if n.startswith("course/")}
+        assert course_files == {"course/checks/__init__.py", "course/checks/ex08_aim_the_camera.py"}
+        assert not any("BEGIN SOLUTION" in z.read(n).decode() for n in course_files)
+        run, setup = z.read("run_autograder").decode(), z.read("setup.sh").decode()
+    assert f"--exercise {EXERCISE}" in run and "--exercises /opt/raytrace-course" in run
+    assert "mkdir -m 700 /opt/raytrace-course" in setup
+    for name, text in (("run_autograder", run), ("setup.sh", setup)):
+        (tmp_path / name).write_text(text)
+        subprocess.run(["bash", "-n", str(tmp_path / name)], check=True)
+    built = tmp_path / "builtin.zip"  # a built-in exercise's kit carries no course
+    assert cli.main(["gradescope-kit", "4", "--out", str(built)]) == 0
+    with zipfile.ZipFile(built) as z:
+        assert not any(n.startswith("course/") for n in z.namelist())
+        assert "--exercises" not in z.read("run_autograder").decode()

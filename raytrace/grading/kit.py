@@ -13,7 +13,11 @@ The zip holds, at its top as Gradescope requires:
   defences of ``sandbox.py`` (a namespace where the container allows one, else a user of its
   own), under a time budget that fits Gradescope's limit;
 * ``course.txt``: the course pin, and ``raytrace-VERSION-py3-none-any.whl``: the library, its
-  checks and references, and no exercise source (no solution is in the image).
+  checks and references, and no exercise source (no solution is in the image);
+* for an exercise of an instructor's folder (``--exercises DIR``, ``docs/authoring.md``) also
+  ``course/checks/``: that folder's checks modules and nothing else of it (not its sources).
+  setup.sh copies them to ``/opt/raytrace-course``, readable by root alone, and
+  run_autograder registers them with ``--exercises``.
 
 The wheel is made from the installed package itself (so an instructor with only the wheel can
 make a kit too): the package's files, its metadata, entry points and licence.
@@ -63,6 +67,11 @@ echo "setup.sh: grading with $("$PY" --version) from $PY"
 # What a submission must not read: the grader's package (its checks and references) and the kit.
 package=$(/opt/raytrace-venv/bin/python -c 'import pathlib, raytrace; print(pathlib.Path(raytrace.__file__).parent)')
 chmod 700 "$package" "$(pwd)"
+if [ -d course/checks ]; then  # an instructor's own exercise: its checks, root's alone
+    rm -rf /opt/raytrace-course && mkdir -m 700 /opt/raytrace-course
+    cp -R course/checks /opt/raytrace-course/checks && chmod -R go-rwx /opt/raytrace-course
+    /opt/raytrace-venv/bin/python -c 'from raytrace.grading import registry; print("setup.sh: course exercises", *registry.add_folder("/opt/raytrace-course"))'
+fi
 /opt/raytrace-venv/bin/raytrace grade --help > /dev/null
 echo "setup.sh: raytrace @VERSION@ ready for exercise @EXERCISE@"
 """
@@ -74,7 +83,7 @@ RUN = r"""#!/usr/bin/env bash
 cd /
 exec /opt/raytrace-venv/bin/raytrace grade --gradescope /autograder/submission \
     --out /autograder/results --exercise @EXERCISE@ --timeout @TIMEOUT@ \
-    --submission-timeout @BUDGET@
+    --submission-timeout @BUDGET@@COURSE@
 """
 
 
@@ -136,12 +145,22 @@ def build(exercise: str, out: Path, *, timeout: float = 60, budget: float = 540)
     from .. import versions
     from ..files import write_atomic
 
+    from .registry import FROM_FOLDERS
+
     name = exercise_questions(exercise)[0].exercise
+    course = {}  # an instructor's exercise: the checks folder it was registered from
+    if name in FROM_FOLDERS:
+        checks = Path(FROM_FOLDERS[name].__file__).resolve().parent
+        for path in sorted(checks.rglob("*.py")):
+            if "__pycache__" not in path.parts:
+                course[f"course/checks/{path.relative_to(checks).as_posix()}"] = path.read_bytes()
     wheel, data = wheel_bytes()
     version = importlib.metadata.version("raytrace")
     parts = {
         "setup.sh": (_fill(SETUP, WHEEL=wheel, VERSION=version, EXERCISE=name), 0o755),
-        "run_autograder": (_fill(RUN, EXERCISE=name, TIMEOUT=f"{timeout:g}", BUDGET=f"{budget:g}"), 0o755),
+        "run_autograder": (_fill(RUN, EXERCISE=name, TIMEOUT=f"{timeout:g}", BUDGET=f"{budget:g}",
+                                 COURSE=" \\\n    --exercises /opt/raytrace-course" if course else ""),
+                           0o755),
         "course.txt": (versions.pin_file().read_text(encoding="utf-8"), 0o644),
     }
     buffer = io.BytesIO()
@@ -149,5 +168,7 @@ def build(exercise: str, out: Path, *, timeout: float = 60, budget: float = 540)
         for entry, (text, mode) in parts.items():
             kit.writestr(_entry(entry, mode), text.encode())
         kit.writestr(_entry(wheel), data)
+        for entry, text in course.items():
+            kit.writestr(_entry(entry), text)
     write_atomic(Path(out), buffer.getvalue())
     return Path(out)
