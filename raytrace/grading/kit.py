@@ -144,7 +144,6 @@ def build(exercise: str, out: Path, *, timeout: float = 60, budget: float = 540)
     in seconds (Gradescope's default limit is 600, the image's start included)."""
     from .. import versions
     from ..files import write_atomic
-
     from .registry import FROM_FOLDERS
 
     name = exercise_questions(exercise)[0].exercise
