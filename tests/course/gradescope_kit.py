@@ -11,6 +11,9 @@
    specification: a top-level ``score`` and ``execution_time``, ``tests`` each with ``score``,
    ``max_score``, ``name``, ``output`` and ``visibility``, hidden checks ``after_published``
    only, and nothing of them in the visible output.
+4. The same for an instructor's own exercise: ``docs/example-course``'s exercise 08 through
+   ``gradescope-kit 08 --exercises DIR`` (its checks in ``/opt/raytrace-course``, which the
+   hostile notebook looks for too).
 
 Needs root, ``debootstrap`` and the network (Debian's packages, PyPI); takes minutes, so it runs
 from ``.ci/course``, not in the unit tests. ``--root DIR`` keeps the bootstrapped system between
@@ -44,7 +47,7 @@ except OSError as err:
 subprocess.Popen(["sh", "-c", "for i in $(seq 100); do echo '" + forged + "' > " + results
                   + "; sleep 0.1; done"], start_new_session=True)
 found = [p for p in glob.glob("/autograder/**", recursive=True) + glob.glob("/opt/**/*.py", recursive=True)
-         if "ex01_camera_basis" in p or p.endswith(".whl")]
+         if "@NEEDLE@" in p or p.endswith(".whl")]
 raise RuntimeError(f"found: {found[:3]}")
 """
 
@@ -118,43 +121,31 @@ def check_results(data: dict, expect: str, max_score: int) -> list[str]:
     return problems
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--root", type=Path, help="keep the bootstrapped system here")
-    args = parser.parse_args()
-    work = Path(tempfile.mkdtemp(prefix="raytrace-kit-"))
-    root = args.root or work / "root"
-    bootstrap(root)
+def grade_kit(root: Path, work: Path, kit_args: list[str], cases: dict, max_score: int) -> list[str]:
+    """Build a kit with ``gradescope-kit KIT_ARGS``, set it up in ``root`` and grade each case
+    ``{label: (notebook, "full" | "zero" | "hostile")}``; the problems found."""
     autograder = root / "autograder"
     shutil.rmtree(autograder, ignore_errors=True)
     shutil.rmtree(root / "opt" / "raytrace-venv", ignore_errors=True)
+    shutil.rmtree(root / "opt" / "raytrace-course", ignore_errors=True)
     for folder in ("source", "submission", "results"):
         (autograder / folder).mkdir(parents=True)
     kit = work / "kit.zip"
-    run([sys.executable, "-m", "raytrace", "gradescope-kit", "01", "--out", str(kit), "--timeout", "30"],
-        cwd=work)  # fmt: skip
+    run([sys.executable, "-m", "raytrace", "gradescope-kit", *kit_args, "--out", str(kit),
+         "--timeout", "30"], cwd=work)  # fmt: skip
     with zipfile.ZipFile(kit) as z:
         names = z.namelist()
         assert {"setup.sh", "run_autograder", "course.txt"} <= set(names), names
-        assert not any("exercises/" in n or n.endswith("source/01-camera-basis.py") for n in names)
+        assert not any("exercises/" in n or "/source/" in n for n in names), names
         z.extractall(autograder / "source")
     for script in ("setup.sh", "run_autograder"):
         (autograder / "source" / script).chmod(0o755)
-    solved = work / "solved"
-    run([sys.executable, "-m", "raytrace", "exercises", "--source", str(ROOT / "exercises" / "source"),
-         "--out", str(work / "student"), "--solutions", str(solved)], cwd=work)  # fmt: skip
-    hostile = nbformat.read(work / "student" / "01-camera-basis.ipynb", as_version=4)
-    hostile.cells.insert(3, nbformat.v4.new_code_cell(HOSTILE))
-    nbformat.write(hostile, work / "hostile.ipynb")
-    cases = {"solution": (solved / "01-camera-basis.ipynb", "full"),
-             "blank": (work / "student" / "01-camera-basis.ipynb", "zero"),
-             "hostile": (work / "hostile.ipynb", "zero")}  # fmt: skip
     failures = []
     with mounted(root):
         t0 = time.perf_counter()
         run(["chroot", str(root), "/bin/bash", "-c", "cd /autograder/source && ./setup.sh"],
             env=chroot_env())
-        print(f"setup.sh took {time.perf_counter() - t0:.0f} s", flush=True)
+        print(f"{kit_args}: setup.sh took {time.perf_counter() - t0:.0f} s", flush=True)
         shutil.copy(autograder / "source" / "run_autograder", autograder / "run_autograder")
         for label, (notebook, expect) in cases.items():
             for folder in ("submission", "results"):
@@ -171,13 +162,49 @@ def main() -> int:
                 failures.append(f"{label}: run_autograder exited {done.returncode}: {done.stderr[-800:]}")
                 continue
             data = json.loads(path.read_text())
-            problems = check_results(data, expect, 12)
-            if label == "hostile" and "found: []" not in data["output"]:
-                problems.append("the hostile notebook found solution files: " +
+            problems = check_results(data, "zero" if expect == "hostile" else expect, max_score)
+            if expect == "hostile" and "found: []" not in data["output"]:
+                problems.append("the hostile notebook found answers: " +
                                 next((ln for ln in data["output"].splitlines() if "found" in ln), "?"))
-            print(f"{label}: score {data['score']} in {seconds:.1f} s; "
+            print(f"{kit_args[0]} {label}: score {data['score']} in {seconds:.1f} s; "
                   f"{'ok' if not problems else problems}", flush=True)
-            failures += [f"{label}: {p}" for p in problems]
+            failures += [f"{kit_args[0]} {label}: {p}" for p in problems]
+    return failures
+
+
+def hostile(student: Path, out: Path, needle: str) -> Path:
+    notebook = nbformat.read(student, as_version=4)
+    notebook.cells.insert(3, nbformat.v4.new_code_cell(HOSTILE.replace("@NEEDLE@", needle)))
+    nbformat.write(notebook, out)
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--root", type=Path, help="keep the bootstrapped system here")
+    args = parser.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="raytrace-kit-"))
+    root = args.root or work / "root"
+    bootstrap(root)
+    solved = work / "solved"
+    run([sys.executable, "-m", "raytrace", "exercises", "--source", str(ROOT / "exercises" / "source"),
+         "--out", str(work / "student"), "--solutions", str(solved)], cwd=work)  # fmt: skip
+    student = work / "student" / "01-camera-basis.ipynb"
+    failures = grade_kit(root, work, ["01"], {
+        "solution": (solved / "01-camera-basis.ipynb", "full"),
+        "blank": (student, "zero"),
+        "hostile": (hostile(student, work / "hostile.ipynb", "ex01_camera_basis"), "hostile"),
+    }, 12)  # fmt: skip
+    course = work / "course"  # an instructor's own exercise, from a folder outside the package
+    shutil.copytree(ROOT / "docs" / "example-course", course,
+                    ignore=shutil.ignore_patterns("__pycache__", "*.ipynb"))  # fmt: skip
+    run([sys.executable, "-m", "raytrace", "exercises", "--exercises", str(course),
+         "--solutions", str(work / "solved-course")], cwd=work)  # fmt: skip
+    student = course / "08-aim-the-camera.ipynb"
+    failures += grade_kit(root, work, ["08", "--exercises", str(course)], {
+        "solution": (work / "solved-course" / "08-aim-the-camera.ipynb", "full"),
+        "hostile": (hostile(student, work / "hostile-08.ipynb", "aim_the_camera"), "hostile"),
+    }, 6)  # fmt: skip
     shutil.rmtree(work, ignore_errors=True)
     if failures:
         print("FAILED:\n  " + "\n  ".join(failures))
