@@ -175,6 +175,8 @@ root={root}
 mkdir -p "$root"
 mount -t tmpfs -o size=64m tmpfs "$root"
 mkdir -p "$root/etc" "$root/proc" "$root/dev/shm" "$root/tmp" "$root/grader" "$root{view_inside}"
+# The private /tmp before the binds: a venv that lives under /tmp is bound on top of it.
+mount -t tmpfs -o size={tmp_mb}m tmpfs "$root/tmp"
 for p in {readonly}; do
   mkdir -p "$root$p"; mount --rbind "$p" "$root$p"; mount -o remount,bind,ro "$root$p"
 done
@@ -186,7 +188,6 @@ for f in {etc}; do
 done
 for f in passwd group; do touch "$root/etc/$f"; mount --bind {accounts}/$f "$root/etc/$f"; done
 mount -t proc proc "$root/proc"
-mount -t tmpfs -o size={tmp_mb}m tmpfs "$root/tmp"
 mount -t tmpfs -o size={shm_mb}m tmpfs "$root/dev/shm"
 for d in null zero full random urandom tty; do
   touch "$root/dev/$d"; mount --bind "/dev/$d" "$root/dev/$d"
