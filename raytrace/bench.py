@@ -71,6 +71,9 @@ QUICK = Config(
     special_spp=(8,),
 )
 SMOKE = Config(
+    # The lesson's scene only: a check that every variant runs and is measured. The cover's
+    # kernels (clusters of boxes) take most of a cold compile, and other tests compile them.
+    scenes=("lesson_camera",),
     width=48,
     max_depth=10,
     reference_spp=32,

@@ -45,9 +45,22 @@ SLOWEST_FIRST = (
 )
 
 
-def pytest_collection_modifyitems(items):
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "slow: more cases of a check the suite already makes; run by .ci/slow (RAYTRACE_SLOW=1), "
+        "kept out of the README's test command to keep it within CI's time",
+    )
+
+
+def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest in order
+    if os.environ.get("RAYTRACE_SLOW") != "1":
+        slow = [item for item in items if item.get_closest_marker("slow")]
+        if slow:
+            config.hook.pytest_deselected(items=slow)
+            items[:] = [item for item in items if not item.get_closest_marker("slow")]
 
 
 @pytest.fixture

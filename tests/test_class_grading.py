@@ -328,7 +328,13 @@ MISTAKES = {  # one solution with a mistake per exercise
 }
 
 
-@pytest.mark.parametrize("exercise", list(MISTAKES))
+# Three exercises in the suite (a basis, the keys and jitter, the lens); all six in .ci/slow.
+IN_THE_SUITE = ("01-camera-basis", "04-get-ray", "06-defocus-blur")
+
+
+@pytest.mark.parametrize("exercise", [
+    e if e in IN_THE_SUITE else pytest.param(e, marks=pytest.mark.slow) for e in MISTAKES
+])  # fmt: skip
 def test_grader_and_check_cells_agree(exercise, solutions, tmp_path):
     """A solution with one mistake: the grader's score for each question is the score the
     notebook's own check cells print."""

@@ -102,8 +102,8 @@ def test_lane_count_does_not_change_the_samples(key):
 def test_jit_and_no_jit_agree(key):
     scene = rt.builtin_scene("lesson_camera").with_camera(image_width=4)  # op by op is slow
     fast = np.asarray(rt.render(None, scene, key, 2, 3, lanes=16))
-    with jax.disable_jit():
-        slow = np.asarray(rt.render(None, scene, key, 2, 3, lanes=16))
+    with jax.disable_jit():  # on one device: op by op, the two shards' exchange costs minutes
+        slow = np.asarray(rt.render(None, scene, key, 2, 3, lanes=16, shards=1))
     np.testing.assert_allclose(fast, slow, atol=1e-5)
 
 
