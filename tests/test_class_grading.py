@@ -328,8 +328,8 @@ MISTAKES = {  # one solution with a mistake per exercise
 }
 
 
-# Three exercises in the suite (a basis, the keys and jitter, the lens); all six in .ci/slow.
-IN_THE_SUITE = ("01-camera-basis", "04-get-ray", "06-defocus-blur")
+# Two exercises in the suite (a basis; the lens, its keys and jitter); all six in .ci/slow.
+IN_THE_SUITE = ("01-camera-basis", "06-defocus-blur")
 
 
 @pytest.mark.parametrize("exercise", [

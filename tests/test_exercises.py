@@ -602,6 +602,45 @@ def get_ray(camera, key, i, j):
     target = camera.pixel00_loc + (i + offset[0]) * camera.pixel_delta_u + (j + offset[1]) * camera.pixel_delta_v
     return rt.Ray(camera.center, target - camera.center)
 """,
+    # As JAX's documentation writes them: jitted functions, jax.random.ball, jax.tree.map.
+    "sample_square jitted": """
+import jax
+sample_square = jax.jit(lambda key: jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5))
+""",
+    "get_ray jitted": """
+import jax
+import raytrace as rt
+@jax.jit
+def get_ray(camera, key, i, j):
+    offset = jax.random.uniform(key, (2,), minval=-0.5, maxval=0.5)
+    target = camera.pixel00_loc + (i + offset[0]) * camera.pixel_delta_u + (j + offset[1]) * camera.pixel_delta_v
+    return rt.Ray(camera.center, target - camera.center)
+""",
+    "defocus_ray with jax.random.ball": """
+import jax
+import raytrace as rt
+def defocus_ray(camera, key, i, j):
+    k_pixel, k_lens = jax.random.split(key)
+    dx, dy = jax.random.uniform(k_pixel, (2,), minval=-0.5, maxval=0.5)
+    p = jax.random.ball(k_lens, 2)
+    origin = camera.center + p[0] * camera.defocus_disk_u + p[1] * camera.defocus_disk_v
+    target = camera.pixel00_loc + (i + dx) * camera.pixel_delta_u + (j + dy) * camera.pixel_delta_v
+    return rt.Ray(origin, target - origin)
+""",
+    "camera_rays with jax.tree.map": """
+import jax, jax.numpy as jnp
+import raytrace as rt
+def camera_rays(camera, key, samples_per_pixel):
+    h, w = camera.image_height, camera.image_width
+    keys = jax.random.split(key, h * w * samples_per_pixel)
+    n = jnp.arange(h * w * samples_per_pixel) // samples_per_pixel
+    def one(k, n):
+        off = jax.random.uniform(k, (2,), minval=-0.5, maxval=0.5)
+        p = camera.pixel00_loc + (n % w + off[0]) * camera.pixel_delta_u + (n // w + off[1]) * camera.pixel_delta_v
+        return rt.Ray(camera.center, p - camera.center)
+    rays = jax.vmap(one)(keys, n)
+    return jax.tree.map(lambda x: x.reshape(h, w, samples_per_pixel, 3), rays)
+""",
     "image_height_for by floor division": """
 import math
 def image_height_for(image_width, aspect_ratio):

@@ -27,7 +27,14 @@ def test_solution_notebook_runs_with_pictures_and_full_marks(exercise, solutions
     assert pictures, "the student's picture beside the reference is missing"
 
 
-@pytest.mark.parametrize("exercise", list(registry.EXERCISES))
+# Three blank notebooks in the suite (the others in .ci/slow): every solution notebook runs above.
+BLANK_IN_THE_SUITE = ("01-camera-basis", "04-get-ray", "07-fit-the-camera")
+
+
+@pytest.mark.parametrize("exercise", [
+    e if e in BLANK_IN_THE_SUITE else pytest.param(e, marks=pytest.mark.slow)
+    for e in registry.EXERCISES
+])  # fmt: skip
 def test_student_notebook_runs_and_scores_zero(exercise, tmp_path):
     nb = execute(ROOT / "exercises" / f"{exercise}.ipynb", tmp_path)
     assert not errors(nb)

@@ -190,9 +190,10 @@ def test_one_pixel_image_and_one_sample_per_pixel():
 
 # lesson_camera is tested in test_render.py (test_float32_and_float64_agree_within_noise); the
 # cover (48 s here, most of it compiling its float64 kernel) in `raytrace stress`, with the rest.
-@pytest.mark.parametrize(
-    "name", [n for n in stress.BOOK_SCENES if n not in ("lesson_camera", "final_cover")]
-)
+@pytest.mark.parametrize("name", [  # lesson_wide (the lesson's scene again) in .ci/slow
+    n if n != "lesson_wide" else pytest.param(n, marks=pytest.mark.slow)
+    for n in stress.BOOK_SCENES if n not in ("lesson_camera", "final_cover")
+])  # fmt: skip
 def test_book_scene_float32_agrees_with_float64(name):
     assert_passed(stress.book_scene_f32_f64(name, QUICK))
 
@@ -225,6 +226,7 @@ def test_fuzzed_scenes_render_finite_images(u):
     assert stress.non_finite_values(stress.fuzzed_scene(u)) == 0
 
 
+@pytest.mark.slow  # .ci/slow: the finite-image fuzz above stays in the suite
 @settings(max_examples=8)
 @given(numbers)
 def test_fuzzed_scenes_raise_no_nan_under_debug_nans(u):
@@ -233,6 +235,7 @@ def test_fuzzed_scenes_raise_no_nan_under_debug_nans(u):
         assert stress.non_finite_values(scene) == 0
 
 
+@pytest.mark.slow  # .ci/slow: the finite-image fuzz above stays in the suite
 @settings(max_examples=8)
 @given(numbers)
 def test_fuzzed_scenes_bounce_without_a_nan_under_checkify(u):
