@@ -32,8 +32,8 @@ def student_notebook(exercise: str = "01-camera-basis") -> bytes:
     return (ROOT / "exercises" / f"{exercise}.ipynb").read_bytes()
 
 
-def options(mode: str, **kw) -> grader.Options:
-    return grader.Options(sandbox=None, timeout=2.0, submission_seconds=20.0,
+def options(mode: str, submission_seconds: float = 20.0, **kw) -> grader.Options:
+    return grader.Options(sandbox=None, timeout=2.0, submission_seconds=submission_seconds,
                           worker=[*HOSTILE, mode], **kw)  # fmt: skip
 
 
@@ -56,9 +56,9 @@ def test_a_compromised_worker_earns_nothing_and_the_grade_completes(tmp_path, mo
 
 
 def test_a_worker_that_goes_quiet_is_stopped_within_the_submission_budget(tmp_path):
-    sub = grade_file(tmp_path, "silent")
+    sub = grade_file(tmp_path, "silent", submission_seconds=6.0)
     assert sub.status == "graded" and sub.score == 0
-    assert sub.seconds < 40  # the 20 s budget, plus the grader's own margins
+    assert sub.seconds < 20  # the 6 s budget, plus the grader's own margins
     assert any("never finished running its cells" in n for n in sub.notes)
 
 
