@@ -37,6 +37,7 @@ except ImportError:  # pragma: no cover - hypothesis is in the test extra
 SLOWEST_FIRST = (
     "test_notebooks.py",
     "test_class_grading.py",
+    "test_pictures.py",  # one worker draws them all (xdist_group): start it early
     "test_stress.py",
     "test_render.py",
     "test_bench.py",

@@ -191,9 +191,13 @@ def test_the_group_size_follows_the_sphere_count_alone():
         accel.build(np.zeros((80, 3)), np.ones(80), group=-1)
 
 
-@pytest.mark.parametrize(
-    "group, levels", [(None, None), (3, 1), (16, 1), (2, 2), (2, 3)]
-)  # one level; two (the last group padded); one group; three and four levels, padded
+@pytest.mark.parametrize("group, levels", [
+    (None, None),
+    *(pytest.param(g, n, marks=pytest.mark.slow) for g, n in ((3, 1), (16, 1), (2, 2))),
+    (2, 3),
+])  # fmt: skip
+# one level; two (the last group padded); one group; three and four levels, padded (the middle
+# three in .ci/slow)
 def test_the_same_nearest_hit_as_brute_force(cover, key, group, levels):
     _, camera, world = cover
     rays, leaving = _camera_and_bounce_rays(camera, world, key, 2048)

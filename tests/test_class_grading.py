@@ -328,8 +328,8 @@ MISTAKES = {  # one solution with a mistake per exercise
 }
 
 
-# Two exercises in the suite (a basis; the lens, its keys and jitter); all six in .ci/slow.
-IN_THE_SUITE = ("01-camera-basis", "06-defocus-blur")
+# One exercise in the suite (the hostile class grades it too); all six in .ci/slow.
+IN_THE_SUITE = ("01-camera-basis",)
 
 
 @pytest.mark.parametrize("exercise", [

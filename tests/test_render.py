@@ -316,7 +316,8 @@ def test_renderer_state_does_not_grow_with_samples_per_pixel():
     "lanes,slots,depth",
     [
         (64, 8, 1),  # every path ends at every step: always more than the 8 slots
-        (64, 24, 30),  # a mixture: steps that fit in 24 slots and steps that do not
+        # a mixture: steps that fit in 24 slots and steps that do not (.ci/slow)
+        pytest.param(64, 24, 30, marks=pytest.mark.slow),
         (37, 5, 6),  # lanes not a multiple of anything
     ],
 )

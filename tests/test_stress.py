@@ -63,11 +63,17 @@ def test_furnace_errors_see_a_darker_ball():
     assert stress.furnace_errors(scene, darker, 16)[0] == 1
 
 
+
+def suite_keeps(values, keep):
+    """``values`` as parameters, those not in ``keep`` marked ``slow`` (.ci/slow and
+    ``raytrace stress`` run every one; the suite keeps the extremes)."""
+    return [v if v in keep else pytest.param(v, marks=pytest.mark.slow) for v in values]
+
 # --- far small spheres, tiny and huge ones ---------------------------------------------------------
 
 
 @pytest.mark.parametrize("shape", stress.SHAPE_CASES)
-@pytest.mark.parametrize("distance", stress.FAR_DISTANCES)
+@pytest.mark.parametrize("distance", suite_keeps(stress.FAR_DISTANCES, (10.0, 1e5)))
 def test_far_small_object_is_its_closed_form_with_no_stray_pixels(distance, shape):
     assert_passed(stress.far_small_sphere(distance, QUICK, shape=shape))
 
@@ -77,8 +83,8 @@ def test_far_small_object_is_its_closed_form_with_no_stray_pixels(distance, shap
     [
         (10.0, 1 << 20),
         # enough bounces that the failure shows well: today about 10, 30 and 110 of them
-        pytest.param(1e3, 1 << 23),
-        pytest.param(1e4, 1 << 22),
+        pytest.param(1e3, 1 << 23, marks=pytest.mark.slow),
+        pytest.param(1e4, 1 << 22, marks=pytest.mark.slow),
         pytest.param(1e5, 1 << 20),
     ],
 )
@@ -96,7 +102,7 @@ def test_tiny_and_huge_balls_are_exact(radius):
 # --- the world moved far from the origin ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("distance", stress.MOVE_DISTANCES)
+@pytest.mark.parametrize("distance", suite_keeps(stress.MOVE_DISTANCES, (1e3, 1e6)))
 def test_moved_scene_renders_the_same_image(distance):
     results = stress.moved_scene(distance, QUICK)
     assert_passed(results)
