@@ -32,6 +32,7 @@ import io
 import zipfile
 from pathlib import Path
 
+from .registry import FROM_FOLDERS
 from .registry import exercise as exercise_questions
 
 SETUP = r"""#!/usr/bin/env bash
@@ -144,8 +145,6 @@ def build(exercise: str, out: Path, *, timeout: float = 60, budget: float = 540)
     in seconds (Gradescope's default limit is 600, the image's start included)."""
     from .. import versions
     from ..files import write_atomic
-    from .registry import FROM_FOLDERS
-
     name = exercise_questions(exercise)[0].exercise
     course = {}  # an instructor's exercise: the checks folder it was registered from
     if name in FROM_FOLDERS:
