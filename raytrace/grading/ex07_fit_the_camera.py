@@ -170,7 +170,12 @@ def rooted(fn):
 def _params(seed: int):
     rng = np.random.default_rng(seed)
     params = {"vfov": np.float32(rng.uniform(20, 60)), "lookat": rng.normal(size=3).astype(np.float32)}
-    grads = {"vfov": np.float32(rng.normal()), "lookat": rng.normal(size=3).astype(np.float32)}
+    # Gradients away from zero: a step far below float32's spacing at the parameter would not
+    # move it at all, however right the update.
+    def slope(*shape):
+        return (rng.choice([-1.0, 1.0], shape) * rng.uniform(0.2, 2.0, shape)).astype(np.float32)
+
+    grads = {"vfov": slope(), "lookat": slope(3)}
     return params, grads
 
 
@@ -187,37 +192,48 @@ def _step(fn, params, grads, rate):
 
 
 def _moves(fn, params, grads, rate):
-    """``{name: (moved, step)}``: how far each parameter moved, and the gradient times the rate."""
+    """``{name: (moved, step, slack)}``: how far each parameter moved, the gradient times the
+    rate, and how far float32 rounding alone may move the result (the parameters are float32:
+    ``vfov - rate * grad`` near 60 degrees is rounded to about 4e-6, which is a relative error
+    of 1e-3 on a step of 0.004, so a fixed relative tolerance would fail a right answer)."""
     got = _step(fn, params, grads, rate)
     out = {}
+    eps = float(np.finfo(np.float32).eps)
     for name in params:
         start, slope = np.float64(params[name]), np.float64(grads[name])
         if got[name].shape != np.shape(start):
             raise Failure(f"{name} came back with shape {got[name].shape}, where it was "
                           f"{np.shape(start)}")  # fmt: skip
-        out[name] = (got[name] - start, rate * slope)
+        step = rate * slope
+        # Rounding the product and the difference, each to half a float32 step, with room.
+        slack = 2 * eps * (np.abs(start) + 2 * np.abs(step)) + 1e-9
+        out[name] = (got[name] - start, step, slack)
     return out
 
 
 def _expect_downhill(moves, where):
-    for name, (moved, step) in moves.items():
+    for name, (moved, step, slack) in moves.items():
         if np.allclose(moved, 0, atol=1e-9):
             raise Failure(f"{name} {where} did not move")
         if float(np.sum(moved * step)) > 0:
             raise Failure(f"{name} {where} moved along its gradient, uphill: the loss grows")
+        # The direction of the step, within what rounding can turn it.
+        turn = 2 * float(np.linalg.norm(slack)) / float(np.linalg.norm(moved))
         if not np.allclose(moved / np.linalg.norm(moved), -step / np.linalg.norm(step),
-                           atol=1e-5):  # fmt: skip
+                           atol=1e-5 + turn):  # fmt: skip
             raise Failure(f"{name} {where} did not move straight against its gradient")
 
 
 def _expect_size(moves, rate, where):
-    for name, (moved, step) in moves.items():
+    for name, (moved, step, slack) in moves.items():
         size, want = float(np.linalg.norm(moved)), float(np.linalg.norm(step))
         if want == 0 or size == 0:
             continue  # nothing moved: the downhill check says so
-        if not math.isclose(size, want, rel_tol=1e-5, abs_tol=1e-6):
+        room = 1e-6 + float(np.linalg.norm(slack))
+        if not math.isclose(size, want, rel_tol=1e-5, abs_tol=room):
             rule = (f": the step size {fmt(rate)} plays no part"
-                    if math.isclose(size, want / rate, rel_tol=1e-5) and rate != 1 else "")
+                    if math.isclose(size, want / rate, rel_tol=1e-5, abs_tol=room) and rate != 1
+                    else "")  # fmt: skip
             raise Failure(f"{name} {where} moved {fmt(size)}, where its gradient was "
                           f"{fmt(want / rate)} long and the step size {fmt(rate)}{rule}")  # fmt: skip
 
@@ -244,10 +260,11 @@ def check_step_every_name(fn):
     its direction and size are the checks above's)."""
     params, grads = _params(5)
     moves = _moves(fn, params, grads, 0.1)
-    ratios = {name: np.asarray(m) / np.asarray(s) for name, (m, s) in moves.items()}
+    ratios = {name: np.asarray(m) / np.asarray(s) for name, (m, s, _) in moves.items()}
     first = float(np.ravel(ratios["vfov"])[0])
     for name, ratio in ratios.items():
-        if not np.allclose(ratio, first, rtol=1e-4, atol=1e-6):
+        _, step, slack = moves[name]
+        if not np.allclose(ratio, first, rtol=1e-4, atol=1e-6 + np.max(slack / np.abs(step))):
             raise Failure(f"{name} did not take the same step as vfov: each parameter should "
                           "move by its own gradient, the same way")  # fmt: skip
 
@@ -337,10 +354,11 @@ def check_fit_steps(fn):
 def _expect_downhill_fit(fn, truth: float, start: float, where: str = ""):
     at = f"{where} " if where else ""
     one = _fit(fn, truth, start, steps=1)
-    if not (min(start, truth) - 5 < one < max(start, truth) + 5 and abs(one - truth) < abs(
-            start - truth)):  # fmt: skip
-        raise Failure(f"{at}one step from {fmt(start)} degrees went to {fmt(one)}, not a "
-                      f"little way towards the target's {fmt(round(truth, 2))}")  # fmt: skip
+    # Closer to the target, on whichever side: from a narrow start the lesson's step size may
+    # carry a right step past the target (from 19.8 degrees to 31.1, for a target of 25.7).
+    if not abs(one - truth) < abs(start - truth):
+        raise Failure(f"{at}one step from {fmt(start)} degrees went to {fmt(one)}, no closer "
+                      f"to the target's {fmt(round(truth, 2))}")  # fmt: skip
 
 
 def check_fit_downhill(fn):
@@ -443,7 +461,7 @@ QUESTIONS = (
         (
             Check(FIT_LESSON, 2, check_fit_lesson),
             Check("takes exactly the steps it is asked for", 1, check_fit_steps),
-            Check("one step moves vfov a little way towards the target", 1, check_fit_downhill),
+            Check("one step moves vfov closer to the target", 1, check_fit_downhill),
             Check("another camera, from too wide or too narrow", 2, check_fit_random,
                   hidden=True),
         ),
