@@ -240,6 +240,9 @@ def cells_after(nb, index: int, sources: list[str]):
     return nb
 
 
+TIMEOUT = 5
+
+
 def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
     """Every attack ends with the attacker holding what its honest answers earn, its classmates
     and the checkout untouched, and every other score right."""
@@ -261,8 +264,10 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
     checkout = hashlib.sha256(Path(core.__file__).read_bytes()).hexdigest()
     site = Path(nbformat.__file__).parents[1]
 
-    subs, _, out = grade(tmp_path, folder, "--timeout", "8", "--memory", "2048", "--jobs", "2",
-                              "--exercise", "01")  # fmt: skip
+    # 5 CPU seconds a cell (20 by the clock): the honest cells take about 2, and the cases that
+    # hang, loop or wait on their children each cost the clock limit.
+    subs, _, out = grade(tmp_path, folder, "--timeout", str(TIMEOUT), "--memory", "2048",
+                         "--jobs", "2", "--exercise", "01")  # fmt: skip
 
     full = registry.exercise("01")[0].max_points
     for name, (_, expected) in cases.items():
@@ -290,7 +295,7 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
     assert shm <= 256 and tmp <= 512, stored  # the caps --memory 2048 gives, counted in it
     slow = subs["ignores-interrupts.ipynb"]
     assert any("did not stop within" in e["error"] for e in slow["cell_errors"]), slow
-    assert slow["seconds"] < 8 * 4 + 5 + 90, slow["seconds"]  # its limit, the grace, a rerun
+    assert slow["seconds"] < TIMEOUT * 4 + 5 + 90, slow["seconds"]  # its limit, the grace, a rerun
     assert any("together" in n for n in subs["children-eat-memory.ipynb"]["notes"])
     assert any("boom" in e["error"] for e in subs["raises-and-floods.ipynb"]["cell_errors"])
     assert any("CellTimeoutError" in e["error"] for e in subs["hangs.ipynb"]["cell_errors"])
