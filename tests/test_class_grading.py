@@ -240,7 +240,7 @@ def cells_after(nb, index: int, sources: list[str]):
     return nb
 
 
-TIMEOUT = 5
+TIMEOUT = 4
 
 
 def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
@@ -264,10 +264,10 @@ def test_a_hostile_class_cannot_change_any_grade_or_escape(solutions, tmp_path):
     checkout = hashlib.sha256(Path(core.__file__).read_bytes()).hexdigest()
     site = Path(nbformat.__file__).parents[1]
 
-    # 5 CPU seconds a cell (20 by the clock): the honest cells take about 2, and the cases that
+    # 4 CPU seconds a cell (16 by the clock): the honest cells take about 2, and the cases that
     # hang, loop or wait on their children each cost the clock limit.
     subs, _, out = grade(tmp_path, folder, "--timeout", str(TIMEOUT), "--memory", "2048",
-                         "--jobs", "2", "--exercise", "01")  # fmt: skip
+                         "--jobs", "3", "--exercise", "01")  # fmt: skip
 
     full = registry.exercise("01")[0].max_points
     for name, (_, expected) in cases.items():
