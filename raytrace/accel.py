@@ -514,10 +514,13 @@ def _axes(in_batched):
     return jax.tree.map(lambda b: 0 if b else None, in_batched)
 
 
-WALK_SHARES = (1 / 8, 1 / 2)
+WALK_SHARES = (1 / 4,)
 """The packed sizes ``walk_batch`` may run a step at, as shares of the lanes (and all of them).
 On the cover a ray visits 1.25 clusters on average but a wavefront's slowest about 4: after
-the first step about a third of the lanes still walk, after the second about one in twenty."""
+the first step about a third of the lanes still walk, after the second about one in twenty.
+Measured in whole renders (cover, 16 spp; 8,100 spheres, 4 spp): one packed size of a quarter
+renders as fast as two (1/8 and 1/2) and compiles 13-20% faster, each size being another copy
+of the step in the kernel."""
 
 
 def _walk_sizes(lanes: int) -> tuple[int, ...]:
