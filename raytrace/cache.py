@@ -1,17 +1,31 @@
-"""A persistent cache of compiled kernels, so a second run starts in about a second.
+"""A persistent cache of compiled kernels, so a second run starts in a fraction of a second.
 
 JAX can store compiled XLA executables on disk and reuse them when the same kernel (same shapes,
 same static structure) is compiled again. The cache lives in a folder of this user's own
 (``$RAYTRACE_CACHE_DIR``, else ``$XDG_CACHE_HOME/raytrace/jax``, else ``~/.cache/raytrace/jax``),
 created readable by its owner only: whoever can write to it can make this process run code.
+
+JAX's cache still traces and lowers the Python program before it can look the kernel up: for
+the renderer's kernel that is most of a second. ``compiled`` goes one step further for the
+kernels raytrace itself builds: it keeps the executable with what it was compiled for (the
+source of this package, the JAX and jaxlib versions, the devices, the settings that change a
+trace, and the shapes, types and placement of every argument), and a later process that asks
+for the same loads it without tracing anything. Anything it cannot vouch for (a checker such
+as ``jax_debug_key_reuse`` or ``jax_debug_nans`` on, whose work happens while tracing; code
+from outside this package in the kernel) is compiled as usual.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
+import pickle
+import tempfile
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 
 
 def default_cache_dir() -> Path:
@@ -35,4 +49,90 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     return folder
 
 
-__all__ = ["default_cache_dir", "enable_compilation_cache"]
+# --- executables kept with what they were compiled for ---------------------------------------
+
+_CHECKERS = ("jax_debug_key_reuse", "jax_debug_nans", "jax_debug_infs", "jax_disable_jit",
+             "jax_enable_checks")  # fmt: skip
+"""Settings whose work happens while tracing: with any of them on, every kernel is traced."""
+
+_TRACE_SETTINGS = ("jax_default_matmul_precision", "jax_numpy_rank_promotion",
+                   "jax_threefry_partitionable", "jax_default_prng_impl",
+                   "jax_numpy_dtype_promotion")  # fmt: skip
+"""Settings that change what a trace produces: part of an executable's key."""
+
+
+@functools.cache
+def _source_digest() -> str:
+    """A digest of every Python file of this package: an edit makes every kept executable
+    stale."""
+    digest = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _leaf_key(x) -> str:
+    aval = jax.typeof(x)
+    placed = str(x.sharding) if isinstance(x, jax.Array) else "host"
+    return f"{aval.str_short()}|{getattr(aval, 'weak_type', False)}|{placed}"
+
+
+def executable_key(args, static) -> str | None:
+    """The key of the executable for ``args`` (a pytree) and ``static`` (what else fixes the
+    program: a name, the static arguments), or None when it cannot be kept (a checker on, no
+    persistent cache, arguments that do not pickle)."""
+    if not jax.config.jax_compilation_cache_dir or any(
+        getattr(jax.config, name, False) for name in _CHECKERS
+    ):
+        return None
+    try:
+        leaves, treedef = jax.tree.flatten(args)
+        structure = pickle.dumps(treedef)
+    except Exception:  # noqa: BLE001 - a tree that does not pickle: compile as usual
+        return None
+    import jaxlib
+
+    devices = jax.devices()
+    parts = [
+        "raytrace-executable-1", _source_digest(), jax.__version__, jaxlib.__version__,
+        jax.default_backend(), str(len(devices)), ",".join(d.device_kind for d in devices),
+        str(jnp.result_type(float)), *(f"{n}={getattr(jax.config, n, None)}" for n in _TRACE_SETTINGS),
+        repr(static), hashlib.sha256(structure).hexdigest(), *map(_leaf_key, leaves),
+    ]  # fmt: skip
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
+
+
+def compiled(jitted, args, static):
+    """``jitted.lower(*args).compile()``, or the executable an earlier process compiled for
+    the same key (``executable_key``), loaded without tracing; a new one is kept for the next
+    process (written whole, then renamed: never half a file)."""
+    from jax.experimental import serialize_executable
+
+    key = executable_key(args, static)
+    if key is None:
+        return jitted.lower(*args).compile()
+    path = Path(jax.config.jax_compilation_cache_dir) / "raytrace-executables" / f"{key}.bin"
+    try:
+        payload, in_tree, out_tree = pickle.loads(path.read_bytes())
+        return serialize_executable.deserialize_and_load(payload, in_tree, out_tree)
+    except FileNotFoundError:
+        pass
+    except Exception:  # noqa: BLE001 - unreadable or from another build: compile it again
+        path.unlink(missing_ok=True)
+    executable = jitted.lower(*args).compile()
+    part = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        blob = pickle.dumps(serialize_executable.serialize(executable))
+        with tempfile.NamedTemporaryFile(dir=path.parent, delete=False, suffix=".part") as f:
+            part = f.name
+            f.write(blob)
+        os.replace(part, path)
+    except Exception:  # noqa: BLE001 - a cache that cannot be written changes nothing
+        if part is not None:
+            Path(part).unlink(missing_ok=True)
+    return executable
+
+
+__all__ = ["compiled", "default_cache_dir", "enable_compilation_cache", "executable_key"]

@@ -37,8 +37,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import rng
+from . import cache, rng
 from .camera import Camera, get_ray, n_draws
+from .kinds import MATERIALS
 from .kinds import n_draws as scatter_draws
 from .progress import resolve as resolve_progress
 from .trace import Path, bounce, camera_path
@@ -360,6 +361,23 @@ class RenderStats(NamedTuple):
         return self.segments / self.seconds if self.seconds > 0 else float("nan")
 
 
+def _ours(world: World) -> bool:
+    """Whether every piece of code ``world`` puts in a kernel is this package's own (material
+    kinds, shapes, the sky): only then may a compiled kernel be kept across processes, since
+    the key of a kept kernel covers this package's source and nothing else."""
+    pieces = [type(world.sky), world.nearest, *(type(s) for s in world.shapes)]
+    for name in world.kinds:
+        kind = MATERIALS[name]
+        pieces += [kind.host, kind.scatter, kind.emit]
+    return all(p is None or getattr(p, "__module__", "").startswith("raytrace.") for p in pieces)
+
+
+def _compile(jitted, args, static, world: World):
+    if _ours(world):
+        return cache.compiled(jitted, args, static)
+    return jitted.lower(*args).compile()
+
+
 def trace_prepared(
     camera: Camera,
     world: World,
@@ -394,13 +412,16 @@ def trace_prepared(
     # a second render of the same shapes compiles nothing).
     t_compile = time.perf_counter()
     start_fn, advance_fn = run.start, run.advance
+    # With the persistent cache on, a kernel an earlier process compiled is loaded, not traced
+    # (``cache.compiled``), unless code from outside this package is in it.
+    static = ("wavefront", n_shards, int(lanes), impl, slots, tuple(MATERIALS))
     if not jax.config.jax_disable_jit:
-        start_fn = start_fn.lower(camera, world, key, spp, max_depth, run.shard).compile()
+        args = (camera, world, key, spp, max_depth, run.shard)
+        start_fn = _compile(run.start, args, ("start", *static), world)
     state = start_fn(camera, world, key, spp, max_depth, run.shard)
     if not jax.config.jax_disable_jit:
-        advance_fn = advance_fn.lower(
-            camera, world, key, spp, max_depth, 32, run.shard, state
-        ).compile()
+        args = (camera, world, key, spp, max_depth, 32, run.shard, state)
+        advance_fn = _compile(run.advance, args, ("advance", *static), world)
     compile_seconds = time.perf_counter() - t_compile
     t0 = time.perf_counter()
     steps = 32

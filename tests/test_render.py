@@ -2,6 +2,7 @@
 
 import json
 import math
+from unittest import mock
 
 import chex
 import jax
@@ -354,3 +355,36 @@ def test_bounded_refill_keeps_each_camera_of_a_batch(key):
     assert images[0].shape == (2, 5, 10, 3)
     assert np.array_equal(images[0], images[1])
     assert not np.array_equal(images[0][0], images[0][1])  # two cameras, two pictures
+
+
+def test_a_kept_kernel_is_loaded_without_tracing_and_renders_the_same_bits(key, tmp_path):
+    """With the persistent cache on, a later process loads the renderer's compiled kernel
+    instead of tracing it again (``cache.compiled``); here a second render in this process,
+    with the step made to fail if it is ever traced, stands for that process."""
+    from raytrace import cache
+
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=9)
+    folder = tmp_path / "cache"
+    old = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    try:
+        with jax.debug_key_reuse(False):  # a checker that works while tracing: never kept
+            first = np.asarray(rt.render(None, scene, key, 2, 6))
+            kept = sorted((folder / "raytrace-executables").glob("*.bin"))
+            assert len(kept) == 2  # the start and the advance kernels
+
+            def traced(*args, **kwargs):
+                raise AssertionError("the kernel was traced again")
+
+            with mock.patch.object(wavefront, "step", traced):
+                again = np.asarray(rt.render(None, scene, key, 2, 6))
+                assert np.array_equal(first, again)
+                # Another image size is another kernel: traced, so the patched step runs.
+                with pytest.raises(AssertionError, match="traced again"):
+                    rt.render(None, scene.with_camera(image_width=10), key, 2, 6)
+            kept[-1].write_bytes(b"not an executable")  # unreadable: compiled again, kept anew
+            assert np.array_equal(np.asarray(rt.render(None, scene, key, 2, 6)), first)
+        with jax.debug_key_reuse(True):
+            assert cache.executable_key((np.zeros(3),), ("x",)) is None
+    finally:
+        jax.config.update("jax_compilation_cache_dir", old)
