@@ -87,19 +87,20 @@ def executable_key(args, static) -> str | None:
     ):
         return None
     try:
+        import jaxlib
+
         leaves, treedef = jax.tree.flatten(args)
         structure = pickle.dumps(treedef)
-    except Exception:  # noqa: BLE001 - a tree that does not pickle: compile as usual
+        devices = jax.devices()
+        parts = [
+            "raytrace-executable-1", _source_digest(), jax.__version__, jaxlib.__version__,
+            jax.default_backend(), str(len(devices)), ",".join(d.device_kind for d in devices),
+            str(jnp.result_type(float)),
+            *(f"{n}={getattr(jax.config, n, None)}" for n in _TRACE_SETTINGS),
+            repr(static), hashlib.sha256(structure).hexdigest(), *map(_leaf_key, leaves),
+        ]  # fmt: skip
+    except Exception:  # noqa: BLE001 - a tree that does not pickle, an older JAX: compile as usual
         return None
-    import jaxlib
-
-    devices = jax.devices()
-    parts = [
-        "raytrace-executable-1", _source_digest(), jax.__version__, jaxlib.__version__,
-        jax.default_backend(), str(len(devices)), ",".join(d.device_kind for d in devices),
-        str(jnp.result_type(float)), *(f"{n}={getattr(jax.config, n, None)}" for n in _TRACE_SETTINGS),
-        repr(static), hashlib.sha256(structure).hexdigest(), *map(_leaf_key, leaves),
-    ]  # fmt: skip
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
@@ -107,9 +108,11 @@ def compiled(jitted, args, static):
     """``jitted.lower(*args).compile()``, or the executable an earlier process compiled for
     the same key (``executable_key``), loaded without tracing; a new one is kept for the next
     process (written whole, then renamed: never half a file)."""
-    from jax.experimental import serialize_executable
-
     key = executable_key(args, static)
+    try:
+        from jax.experimental import serialize_executable
+    except ImportError:  # a JAX without it: compile as usual
+        key = None
     if key is None:
         return jitted.lower(*args).compile()
     path = Path(jax.config.jax_compilation_cache_dir) / "raytrace-executables" / f"{key}.bin"
