@@ -121,13 +121,14 @@ def test_solutions_get_full_marks(exercise):
 def test_a_right_answer_gets_full_marks_whatever_the_run_draws():
     """The hidden checks draw new inputs every run: a right answer must pass on all of them.
     descent_step once lost a point on 17 of 300 run seeds (float32 rounding against a fixed
-    tolerance), and fit_vfov on seed 54 (a right first step that passed the target)."""
+    tolerance), and fit_vfov on seeds 54 and 128 (a right first step that carried vfov past
+    the target, on 128 farther than it started)."""
     ns = namespace("07-fit-the-camera")
     step = registry.question("descent_step")
     for seed in range(100):
         result = run_question(step, ns["descent_step"], seed=seed)
         assert result.points == result.max_points, (seed, result.feedback())
-    result = run_question(registry.question("fit_vfov"), ns["fit_vfov"], seed=54)
+    result = run_question(registry.question("fit_vfov"), ns["fit_vfov"], seed=128)
     assert result.points == result.max_points, result.feedback()
 
 

@@ -354,11 +354,12 @@ def check_fit_steps(fn):
 def _expect_downhill_fit(fn, truth: float, start: float, where: str = ""):
     at = f"{where} " if where else ""
     one = _fit(fn, truth, start, steps=1)
-    # Closer to the target, on whichever side: from a narrow start the lesson's step size may
-    # carry a right step past the target (from 19.8 degrees to 31.1, for a target of 25.7).
-    if not abs(one - truth) < abs(start - truth):
-        raise Failure(f"{at}one step from {fmt(start)} degrees went to {fmt(one)}, no closer "
-                      f"to the target's {fmt(round(truth, 2))}")  # fmt: skip
+    # Towards the target: from a narrow start the lesson's step size carries a right first
+    # step past the target, sometimes farther than it started (from 18.3 degrees to 33.4, for
+    # a target of 24.1; the fit still converges), so only the direction is the step's own.
+    if not (one - start) * (truth - start) > 0:
+        raise Failure(f"{at}one step from {fmt(start)} degrees went to {fmt(one)}, away from "
+                      f"the target's {fmt(round(truth, 2))}")  # fmt: skip
 
 
 def check_fit_downhill(fn):
@@ -461,7 +462,7 @@ QUESTIONS = (
         (
             Check(FIT_LESSON, 2, check_fit_lesson),
             Check("takes exactly the steps it is asked for", 1, check_fit_steps),
-            Check("one step moves vfov closer to the target", 1, check_fit_downhill),
+            Check("one step moves vfov towards the target", 1, check_fit_downhill),
             Check("another camera, from too wide or too narrow", 2, check_fit_random,
                   hidden=True),
         ),
