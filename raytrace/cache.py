@@ -104,11 +104,12 @@ def executable_key(args, static) -> str | None:
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
-def compiled(jitted, args, static):
+def compiled(jitted, args, static, *, keep: bool = True):
     """``jitted.lower(*args).compile()``, or the executable an earlier process compiled for
     the same key (``executable_key``), loaded without tracing; a new one is kept for the next
-    process (written whole, then renamed: never half a file)."""
-    key = executable_key(args, static)
+    process (written whole, then renamed: never half a file). ``keep=False``: compile as
+    usual (the caller knows of code in the kernel that the key does not cover)."""
+    key = executable_key(args, static) if keep else None
     try:
         from jax.experimental import serialize_executable
     except ImportError:  # a JAX without it: compile as usual

@@ -372,12 +372,6 @@ def _ours(world: World) -> bool:
     return all(p is None or getattr(p, "__module__", "").startswith("raytrace.") for p in pieces)
 
 
-def _compile(jitted, args, static, world: World):
-    if _ours(world):
-        return cache.compiled(jitted, args, static)
-    return jitted.lower(*args).compile()
-
-
 def trace_prepared(
     camera: Camera,
     world: World,
@@ -415,13 +409,14 @@ def trace_prepared(
     # With the persistent cache on, a kernel an earlier process compiled is loaded, not traced
     # (``cache.compiled``), unless code from outside this package is in it.
     static = ("wavefront", n_shards, int(lanes), impl, slots, tuple(MATERIALS))
+    keep = _ours(world)
+    start_args = (camera, world, key, spp, max_depth, run.shard)
     if not jax.config.jax_disable_jit:
-        args = (camera, world, key, spp, max_depth, run.shard)
-        start_fn = _compile(run.start, args, ("start", *static), world)
-    state = start_fn(camera, world, key, spp, max_depth, run.shard)
+        start_fn = cache.compiled(run.start, start_args, ("start", *static), keep=keep)
+    state = start_fn(*start_args)
     if not jax.config.jax_disable_jit:
         args = (camera, world, key, spp, max_depth, 32, run.shard, state)
-        advance_fn = _compile(run.advance, args, ("advance", *static), world)
+        advance_fn = cache.compiled(run.advance, args, ("advance", *static), keep=keep)
     compile_seconds = time.perf_counter() - t_compile
     t0 = time.perf_counter()
     steps = 32

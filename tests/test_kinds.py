@@ -79,6 +79,24 @@ def test_a_registered_light_renders_its_emission_exactly(light_kind, key):
     np.testing.assert_array_equal(image[outside], 0.0)
 
 
+def test_a_kernel_with_a_kind_of_its_own_is_never_kept_across_processes(light_kind, key, tmp_path):
+    """The kept kernels' key covers raytrace's own source only (``cache.compiled``): a kernel
+    holding this file's light would outlive an edit of it, so it is compiled in every process."""
+    light = Scene(_ball_camera(8), (rt.Sphere((0.0, 0.0, 0.0), 1.0, DiffuseLight((1.0, 1.0, 1.0))),),
+                  ConstantSky((0.0, 0.0, 0.0)))  # fmt: skip
+    folder = tmp_path / "cache"
+    old = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    try:
+        with jax.debug_key_reuse(False):
+            rt.render(None, light, key, 1, 2)
+            assert not list(folder.glob("raytrace-executables/*.bin"))
+            rt.render(None, rt.builtin_scene("lesson_camera").with_camera(image_width=8), key, 1, 2)
+            assert len(list(folder.glob("raytrace-executables/*.bin"))) == 2  # built-in kinds: kept
+    finally:
+        jax.config.update("jax_compilation_cache_dir", old)
+
+
 def test_a_light_seen_in_a_mirror_is_attenuated_by_it(light_kind, key):
     """Emission is gathered at any bounce, times the throughput so far."""
     scene = Scene(
