@@ -80,7 +80,7 @@ def _leaf_key(x) -> str:
 
 def executable_key(args, static) -> str | None:
     """The key of the executable for ``args`` (a pytree) and ``static`` (what else fixes the
-    program: a name, the static arguments), or None when it cannot be kept (a checker on, no
+    program: a name, the static arguments; ``XLA_FLAGS`` counts too: XLA compiles by them), or None when it cannot be kept (a checker on, no
     persistent cache, arguments that do not pickle)."""
     if not jax.config.jax_compilation_cache_dir or any(
         getattr(jax.config, name, False) for name in _CHECKERS
@@ -95,7 +95,7 @@ def executable_key(args, static) -> str | None:
         parts = [
             "raytrace-executable-1", _source_digest(), jax.__version__, jaxlib.__version__,
             jax.default_backend(), str(len(devices)), ",".join(d.device_kind for d in devices),
-            str(jnp.result_type(float)),
+            str(jnp.result_type(float)), f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')}",
             *(f"{n}={getattr(jax.config, n, None)}" for n in _TRACE_SETTINGS),
             repr(static), hashlib.sha256(structure).hexdigest(), *map(_leaf_key, leaves),
         ]  # fmt: skip

@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 from unittest import mock
 
 import chex
@@ -384,6 +385,11 @@ def test_a_kept_kernel_is_loaded_without_tracing_and_renders_the_same_bits(key, 
                     rt.render(None, scene.with_camera(image_width=10), key, 2, 6)
             kept[-1].write_bytes(b"not an executable")  # unreadable: compiled again, kept anew
             assert np.array_equal(np.asarray(rt.render(None, scene, key, 2, 6)), first)
+            # XLA's flags change what it compiles: another key (a kernel compiled with fast
+            # math, say, is never loaded by a process without it).
+            plain = cache.executable_key((np.zeros(3),), ("x",))
+            with mock.patch.dict(os.environ, {"XLA_FLAGS": "--xla_cpu_enable_fast_math=true"}):
+                assert cache.executable_key((np.zeros(3),), ("x",)) not in (None, plain)
         with jax.debug_key_reuse(True):
             assert cache.executable_key((np.zeros(3),), ("x",)) is None
     finally:
