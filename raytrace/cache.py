@@ -12,7 +12,9 @@ source of this package, the JAX and jaxlib versions, the devices, the settings t
 trace, and the shapes, types and placement of every argument), and a later process that asks
 for the same loads it without tracing anything. Anything it cannot vouch for (a checker such
 as ``jax_debug_key_reuse`` or ``jax_debug_nans`` on, whose work happens while tracing; code
-from outside this package in the kernel) is compiled as usual.
+from outside this package in the kernel) is compiled as usual. A kept kernel is compiled in the
+process that keeps it, never taken from JAX's cache (``_compile_here`` says why), and tried once
+when loaded: a file that loads but does not run is compiled again, never trusted.
 """
 
 from __future__ import annotations
@@ -104,11 +106,32 @@ def executable_key(args, static) -> str | None:
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 
 
-def compiled(jitted, args, static, *, keep: bool = True):
+def _compile_here(jitted, args):
+    """``jitted.lower(*args).compile()``, compiled in this process, never read from JAX's
+    persistent cache: an executable JAX loaded from there does not serialize whole on a CPU
+    (the code of its kernels is left out, and a later process that loads it fails with
+    "Function ... not found"; seen with jaxlib 0.10.2). So a kernel to keep is compiled with
+    JAX's cache off (``reset_cache`` makes JAX read the setting again, before and after)."""
+    from jax.experimental.compilation_cache import compilation_cache as jax_cache
+
+    old = jax.config.jax_enable_compilation_cache
+    jax_cache.reset_cache()
+    jax.config.update("jax_enable_compilation_cache", False)
+    try:
+        return jitted.lower(*args).compile()
+    finally:
+        jax.config.update("jax_enable_compilation_cache", old)
+        jax_cache.reset_cache()
+
+
+def compiled(jitted, args, static, *, keep: bool = True, probe=None):
     """``jitted.lower(*args).compile()``, or the executable an earlier process compiled for
     the same key (``executable_key``), loaded without tracing; a new one is kept for the next
-    process (written whole, then renamed: never half a file). ``keep=False``: compile as
-    usual (the caller knows of code in the kernel that the key does not cover)."""
+    process (compiled here, not taken from JAX's cache: ``_compile_here``; written whole, then
+    renamed: never half a file). ``keep=False``: compile as usual (the caller knows of code in
+    the kernel that the key does not cover). ``probe(executable)``: a cheap call that must
+    succeed, run on a loaded executable before it is trusted; a file that loads but does not
+    run is deleted and compiled again."""
     key = executable_key(args, static) if keep else None
     try:
         from jax.experimental import serialize_executable
@@ -119,12 +142,15 @@ def compiled(jitted, args, static, *, keep: bool = True):
     path = Path(jax.config.jax_compilation_cache_dir) / "raytrace-executables" / f"{key}.bin"
     try:
         payload, in_tree, out_tree = pickle.loads(path.read_bytes())
-        return serialize_executable.deserialize_and_load(payload, in_tree, out_tree)
+        executable = serialize_executable.deserialize_and_load(payload, in_tree, out_tree)
+        if probe is not None:
+            jax.block_until_ready(probe(executable))
+        return executable
     except FileNotFoundError:
         pass
-    except Exception:  # noqa: BLE001 - unreadable or from another build: compile it again
+    except Exception:  # noqa: BLE001 - unreadable, from another build, or does not run: again
         path.unlink(missing_ok=True)
-    executable = jitted.lower(*args).compile()
+    executable = _compile_here(jitted, args)
     part = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)

@@ -411,12 +411,22 @@ def trace_prepared(
     static = ("wavefront", n_shards, int(lanes), impl, slots, tuple(MATERIALS))
     keep = _ours(world)
     start_args = (camera, world, key, spp, max_depth, run.shard)
+    # A kept kernel is tried once before it is trusted: ``start`` as it is, ``advance`` for no
+    # step on a state of its own (it takes its state over).
     if not jax.config.jax_disable_jit:
-        start_fn = cache.compiled(run.start, start_args, ("start", *static), keep=keep)
+        start_fn = cache.compiled(
+            run.start, start_args, ("start", *static), keep=keep, probe=lambda f: f(*start_args)
+        )
     state = start_fn(*start_args)
     if not jax.config.jax_disable_jit:
         args = (camera, world, key, spp, max_depth, 32, run.shard, state)
-        advance_fn = cache.compiled(run.advance, args, ("advance", *static), keep=keep)
+
+        def probe(f):
+            return f(*args[:5], 0, run.shard, start_fn(*start_args))
+
+        advance_fn = cache.compiled(
+            run.advance, args, ("advance", *static), keep=keep, probe=probe
+        )
     compile_seconds = time.perf_counter() - t_compile
     t0 = time.perf_counter()
     steps = 32

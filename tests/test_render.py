@@ -3,6 +3,9 @@
 import json
 import math
 import os
+import subprocess
+import sys
+from pathlib import Path
 from unittest import mock
 
 import chex
@@ -356,6 +359,56 @@ def test_bounded_refill_keeps_each_camera_of_a_batch(key):
     assert images[0].shape == (2, 5, 10, 3)
     assert np.array_equal(images[0], images[1])
     assert not np.array_equal(images[0][0], images[0][1])  # two cameras, two pictures
+
+
+_KEPT_SCRIPT = """
+import sys
+from unittest import mock
+import jax, numpy as np
+import raytrace as rt
+from raytrace import cache, wavefront
+rt.enable_compilation_cache()
+mode, out = sys.argv[1], sys.argv[2]
+scene = rt.builtin_scene("lesson_camera").with_camera(image_width=12)
+patches = []
+if mode == "as-before":  # what cache.compiled did before: keep what JAX's cache gave
+    patches.append(mock.patch.object(cache, "_compile_here", lambda j, a: j.lower(*a).compile()))
+if mode == "untraced":  # a kept kernel that loads and runs: nothing is traced
+    def traced(*args, **kwargs):
+        raise AssertionError("the kernel was traced again")
+    patches.append(mock.patch.object(wavefront, "step", traced))
+for p in patches:
+    p.start()
+np.save(out, np.asarray(rt.render(None, scene, jax.random.key(3), 2, 6)))
+"""
+
+
+def test_kept_kernels_work_in_a_later_process_even_when_jax_had_them_cached(tmp_path):
+    """Across processes, as users meet it: an executable JAX loaded from its own cache lacks
+    its kernels' code when serialized again, so keeping it would make every later process fail
+    ("Function ... not found"). A kept kernel is compiled afresh (``cache._compile_here``), and
+    a kept file that loads but does not run is replaced (the probe), not trusted."""
+    script = tmp_path / "kept.py"
+    script.write_text(_KEPT_SCRIPT)
+    root = str(Path(rt.__file__).parents[1])
+    env = dict(os.environ, RAYTRACE_CACHE_DIR=str(tmp_path / "cache"), RAYTRACE_CPU_DEVICES="1",
+               PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
+    kept = tmp_path / "cache" / "raytrace-executables"
+
+    def run(mode, name):
+        out = tmp_path / f"{name}.npy"
+        done = subprocess.run([sys.executable, str(script), mode, str(out)], env=env,
+                              capture_output=True, text=True, timeout=300, check=False)
+        assert done.returncode == 0, done.stderr[-3000:]
+        return np.load(out)
+
+    first = run("as-before", "first")  # compiles: JAX's cache and the kept kernels filled
+    for f in kept.glob("*.bin"):
+        f.unlink()
+    # JAX's cache answers now; kept as before, these files load and then fail to run.
+    assert np.array_equal(run("as-before", "stale"), first)
+    assert np.array_equal(run("plain", "probed"), first)  # found out, compiled afresh
+    assert np.array_equal(run("untraced", "loaded"), first)  # and these are whole
 
 
 def test_a_kept_kernel_is_loaded_without_tracing_and_renders_the_same_bits(key, tmp_path):
