@@ -93,6 +93,38 @@ def distinct_objects(scene: Scene) -> dict[str, list]:
     return groups
 
 
+def check_range(name: str, arrays, dtype, objects=None) -> None:
+    """Refuse a shape whose numbers, in the frame the kernel traces in, are too big for
+    ``dtype``: the ray tests square distances and sizes, and a square beyond the largest float
+    is ``inf``, which makes the shape silently vanish from the image (a sphere of radius 1e30
+    around a float32 camera renders as sky). The limit, a quarter of the square root of the
+    largest float (4.6e18 in float32), leaves room for sums of three squares of differences.
+    ``arrays``: one shape kind's float64 arrays, ``objects`` (named in the error) along the
+    leading axis."""
+    limit = float(np.sqrt(np.finfo(np.dtype(dtype)).max)) / 4
+    for leaf in jax.tree.leaves(arrays):
+        leaf = np.asarray(leaf)
+        if leaf.dtype.kind != "f" or leaf.ndim == 0 or not leaf.size:
+            continue
+        size = np.abs(leaf).reshape(leaf.shape[0], -1).max(axis=1)
+        (bad,) = np.nonzero(size > limit)
+        if bad.size:
+            i = int(bad[0])
+            which = f"{name}[{i}]"
+            if objects is not None:
+                o = objects[i]
+                which = f"{name}: the one with " + ", ".join(
+                    f"{f.name} {getattr(o, f.name)}"
+                    for f in dataclasses.fields(o)
+                    if f.name != "material"
+                )
+            raise ValueError(
+                f"{which}: a coordinate or size of {size[i]:.3g} (measured from the "
+                f"camera) is more than {np.dtype(dtype).name} can square (limit {limit:.2g}): "
+                "scale the scene down, or render with precision float64"
+            )
+
+
 def prepare(
     scene: Scene,
     camera: Camera | None = None,
@@ -144,11 +176,13 @@ def prepare(
     groups = {key: objects for key, objects in distinct_objects(scene).items() if objects}
     # Each shape kind in the camera frame, in float64, then cast; spheres enough to pay for it
     # also get their acceleration structure, built here on those float64 numbers (``accel``).
-    shapes = tuple(
-        accelerate(to_frame(SHAPES[key].to_arrays(objects), rotation, origin), rotation, cast,
-                   naive=naive)
+    framed = {
+        key: to_frame(SHAPES[key].to_arrays(objects), rotation, origin)
         for key, objects in groups.items()
-    )  # fmt: skip
+    }
+    for key, arrays in framed.items():
+        check_range(key, arrays, dtype, groups[key])
+    shapes = tuple(accelerate(arrays, rotation, cast, naive=naive) for arrays in framed.values())
     codes, params = material_kinds.pack(
         [o.material for objects in groups.values() for o in objects]
     )
@@ -167,4 +201,4 @@ def prepare(
     return kernel_camera, world
 
 
-__all__ = ["World", "camera_from_settings", "distinct_objects", "prepare"]
+__all__ = ["World", "camera_from_settings", "check_range", "distinct_objects", "prepare"]

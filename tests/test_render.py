@@ -244,6 +244,20 @@ def test_bad_precision_is_rejected(key):
         rt.render(None, rt.builtin_scene("white_furnace"), key, 1, 1, precision="float16")
 
 
+def test_a_sphere_too_big_for_the_precision_is_refused_not_left_out(key):
+    """In float32 a radius of 1e30 squares to inf and the sphere would silently vanish (the
+    camera inside it would see sky); the error names the sphere, and float64 renders it (black:
+    the camera is inside a lambertian ball that no light enters)."""
+    lesson = rt.builtin_scene("lesson_camera").with_camera(image_width=8)
+    huge = Sphere((0.0, 0.0, -1.2), 1e30, Lambertian((0.5, 0.5, 0.5)))
+    scene = Scene(lesson.camera, (lesson.spheres[0], huge))
+    with pytest.raises(ValueError, match=r"radius 1e\+30.*float32 can square.*float64"):
+        rt.render(None, scene, key, 1, 3)
+    near = Scene(lesson.camera, (lesson.spheres[0], Sphere((0.0, 0.0, -1.2), 1e12, huge.material)))
+    assert np.all(np.asarray(rt.render(None, near, key, 1, 3)) == 0)  # big, but in range
+    assert np.all(np.asarray(rt.render(None, scene, key, 1, 3, precision="float64")) == 0)
+
+
 # Memory for a very large image (1080p: the peak above a 1x1 render within 160 bytes a pixel, in
 # a fresh process) is `raytrace stress`'s "large image" case; tests/test_stress.py tests the case.
 
