@@ -50,7 +50,7 @@ from .scene import (
     suggest,
     write_atomic,
 )
-from .validate import MAX_SAMPLES, is_whole, render_counts, whole_at_least
+from .validate import MAX_SAMPLES, is_whole, prng_key, render_counts, whole_at_least
 from .wavefront import Progress, RenderStats, trace_prepared
 from .world import camera_from_settings, prepare
 
@@ -315,6 +315,7 @@ def render_batch(
         raise ValueError("render_batch: one camera needs keys (one image per key)")
     n = int(np.shape(cameras.center)[0])
     if keys is None:
+        key = prng_key(key)
         keys = jax.vmap(lambda b: jax.random.fold_in(key, b))(jnp.arange(n))
     elif keys.shape[0] != n:
         raise ValueError(f"expected one key per camera ({n}), got {keys.shape[0]} keys")

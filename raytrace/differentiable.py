@@ -62,7 +62,7 @@ from .ray import Ray
 from .scene import Scene
 from .sky import Sky
 from .trace import ray_color, sample_image, sample_keys
-from .validate import whole_at_least
+from .validate import prng_key, whole_at_least
 from .vec import cross, dot
 from .world import World, distinct_objects
 
@@ -245,6 +245,7 @@ def render_differentiable(
     """
     spp = whole_at_least("samples_per_pixel", samples_per_pixel)
     depth = whole_at_least("max_depth", max_depth)
+    key = prng_key(key)
     if camera_edges:
         return _warped(params, key, spp, depth)
     camera, world = camera_and_world(params)

@@ -30,7 +30,7 @@ from .accel import without_clusters
 from .camera import Camera, get_ray
 from .scene import Scene
 from .trace import path_radiance, sample_image, sample_keys
-from .validate import render_counts, samples_limit
+from .validate import prng_key, render_counts, samples_limit
 from .wavefront import Progress, RenderStats, trace_prepared
 from .world import World, prepare
 
@@ -75,6 +75,7 @@ def render_with_stats(
     (apart), ray segments traced, samples. The options are described in the module docstring;
     ``lanes``, ``shards`` and ``progress`` are the wavefront's."""
     spp, depth = render_counts(scene, samples_per_pixel, max_depth)
+    key = prng_key(key)
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be 'float32' or 'float64', got {precision!r}")
     if renderer not in RENDERERS:

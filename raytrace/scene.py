@@ -123,6 +123,10 @@ class Scene:
 
     def with_camera(self, **changes) -> Scene:
         """A copy with some camera settings replaced, validated (``SceneError`` names the key)."""
+        allowed = {f.name for f in dataclasses.fields(self.camera)} | {"image_height"}
+        for name in changes:
+            if name not in allowed:
+                raise SceneError(f"camera.{name}: unknown setting{suggest(name, allowed)}")
         if "image_height" in changes:
             changes["height"] = changes.pop("image_height")
             changes.setdefault("aspect_ratio", None)

@@ -133,9 +133,39 @@ def samples_limit(n_cameras: int, image_width: int, image_height: int, spp: int)
     return total
 
 
+def prng_key(key: Any, name: str = "key"):
+    """``key`` as one typed PRNG key (shape ``()``): a typed key as it is; a raw key of the
+    older style (``jax.random.PRNGKey(seed)``: uint32 words) wrapped as a key of JAX's default
+    implementation, which draws exactly what ``jax.random`` draws from the raw key; anything
+    else refused by name (an int seed, a stack of keys)."""
+    import jax
+
+    if isinstance(key, (jax.Array, np.ndarray)):
+        if jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key):
+            if key.shape == ():
+                return key
+            raise ValueError(
+                f"{name}: expected one PRNG key (shape ()), got an array of keys of shape "
+                f"{key.shape}: pass one of them (keys[0]); render_batch renders one image a key"
+            )
+        raw = jax.eval_shape(lambda: jax.random.key_data(jax.random.key(0)))
+        if key.dtype == np.uint32 and key.shape == raw.shape:  # jax.random.PRNGKey(seed)
+            return jax.random.wrap_key_data(key)
+    shown = f"{type(key).__name__} {key!r}" if isinstance(key, (int, float, str)) else (
+        f"{type(key).__name__} of shape {np.shape(key)} and dtype {getattr(key, 'dtype', '?')}"
+    )  # fmt: skip
+    raise TypeError(f"{name}: expected a JAX PRNG key such as jax.random.key(0), got {shown}")
+
+
 def render_counts(scene, samples_per_pixel=None, max_depth=None) -> tuple[int, int]:
     """``(samples_per_pixel, max_depth)``: the ones given, else the scene's own, each checked
-    to be a whole number >= 1."""
+    to be a whole number >= 1 (and ``scene`` checked to be a scene)."""
+    if not (hasattr(scene, "camera") and hasattr(scene, "objects")):
+        shown = repr(scene) if isinstance(scene, (str, int, float)) or scene is None else ""
+        raise TypeError(
+            "scene: expected a raytrace Scene (rt.builtin_scene(name), rt.load_scene(path)), "
+            f"got {type(scene).__name__} {shown}".rstrip()
+        )
     spp = scene.camera.samples_per_pixel if samples_per_pixel is None else samples_per_pixel
     depth = scene.camera.max_depth if max_depth is None else max_depth
     return whole_at_least("samples_per_pixel", spp), whole_at_least("max_depth", depth)
@@ -206,6 +236,7 @@ __all__ = [
     "nonnegative",
     "number",
     "positive",
+    "prng_key",
     "radiance",
     "render_counts",
     "samples_limit",

@@ -239,6 +239,34 @@ def test_bad_counts_raise_value_error_naming_the_value(key, spp, depth):
         rt.render(None, scene, key, spp, depth)
 
 
+def test_an_older_style_key_renders_what_its_typed_key_does():
+    """``jax.random.PRNGKey(seed)`` (two raw uint32 words) is still in most JAX tutorials."""
+    scene = rt.builtin_scene("lesson_camera").with_camera(image_width=6)
+    typed = np.asarray(rt.render(None, scene, jax.random.key(5), 2, 4))
+    assert np.array_equal(np.asarray(rt.render(None, scene, jax.random.PRNGKey(5), 2, 4)), typed)
+
+
+@pytest.mark.parametrize(
+    ("key", "scene", "error", "match"),
+    [
+        (0, "lesson", TypeError, r"key: expected a JAX PRNG key such as jax.random.key\(0\), got int 0"),
+        ("split", "lesson", ValueError, r"key: expected one PRNG key .*shape \(2,\)"),
+        ("key", "lesson_camera", TypeError, r"scene: expected a raytrace Scene .*got str 'lesson_camera'"),
+        ("key", None, TypeError, r"scene: expected a raytrace Scene .*got NoneType None"),
+    ],
+)  # fmt: skip
+def test_a_bad_key_or_scene_is_named_before_anything_is_traced(key, scene, error, match):
+    lesson = rt.builtin_scene("lesson_camera").with_camera(image_width=6)
+    key = {"split": jax.random.split(jax.random.key(0)), "key": jax.random.key(0)}.get(key, key)
+    with pytest.raises(error, match=match):
+        rt.render(None, lesson if scene == "lesson" else scene, key, 1, 2)
+
+
+def test_an_unknown_camera_setting_is_named_with_the_nearest_one():
+    with pytest.raises(ValueError, match=r"camera.fov: unknown setting; did you mean 'vfov'\?"):
+        rt.builtin_scene("lesson_camera").with_camera(fov=30)
+
+
 def test_bad_precision_is_rejected(key):
     with pytest.raises(ValueError, match="float16"):
         rt.render(None, rt.builtin_scene("white_furnace"), key, 1, 1, precision="float16")
