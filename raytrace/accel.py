@@ -339,7 +339,10 @@ def _first_hit(clusters: Clusters, spheres: Spheres, ray: Ray, left, t_min, insi
         best_t, best_i = jnp.asarray(jnp.inf, dtype), jnp.int32(_NONE)
     box_ray = Ray(turn(clusters.axes, ray.origin), turn(clusters.axes, ray.direction))
     lo, hi = (clusters.top_lo, clusters.top_hi) if clusters.levels else (clusters.lo, clusters.hi)
-    entry = box_entry(lo, hi, box_ray, jnp.minimum(best_t, t_max))
+    # Not clipped at the big spheres' hit: the walk compares every entry with the best hit
+    # anyway (``_ahead``), and clipping here made XLA repeat the big spheres' test for every
+    # box (83 operations a box and ray instead of 45 on the cover).
+    entry = box_entry(lo, hi, box_ray, t_max)
     return _Ray(ray, jnp.asarray(left, jnp.int32), inside, box_ray, entry), best_t, best_i
 
 
