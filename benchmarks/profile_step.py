@@ -5,7 +5,7 @@ the image).
 One device, the render's own step (``wavefront.step``) on a state taken far into a render (lanes
 at every depth, a steady mix of camera rays and bounces): ``--steps`` steps in one jitted loop,
 CPU time (``time.process_time``: waiting for a core does not count), the median of ``--calls``
-calls, every variant interleaved call by call so that load falls on them alike. Three variants
+calls, every variant interleaved call by call so that load falls on them alike. Four variants
 of the same step split it:
 
 * **the step**, as the renderer runs it;
@@ -13,10 +13,13 @@ of the same step split it:
   ground, stay): what is left of the bounce is shading and the big spheres' test;
 * **around a trivial bounce**: ``trace.bounce`` replaced by one that returns its path, ends
   about one lane in three (as the book's scenes do) and traces nothing: the refill, the draws,
-  the image.
+  the image;
+* **with a trivial hash**: the whole step, with Threefry's twenty rounds replaced by two
+  multiply-xorshift rounds (``_trivial_hash``): as many numbers, drawn in the same places.
 
 So *the walk through the boxes* = step - without the boxes; *the rest of the bounce* = without
-the boxes - around; *around the bounce* = around. (XLA's own profiler was tried for this and
+the boxes - around; *around the bounce* = around; and, across all three, what JAX's random
+numbers cost beyond the cheapest hash = step - with a trivial hash. (XLA's own profiler was tried for this and
 dropped: it adds about as much per kernel as a small kernel costs, so its shares follow the
 number of kernels, not their time.)
 
@@ -31,10 +34,11 @@ import dataclasses
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 import raytrace as rt
-from raytrace import accel, wavefront
+from raytrace import accel, rng, wavefront
 from raytrace.scenes_gen import wide_cover_scene
 from raytrace.world import prepare
 
@@ -52,23 +56,35 @@ def _trivial_bounce(world, u, path):
     return path, path.throughput * 0.5, done
 
 
-def steady_state(camera, world, lanes: int, warm: int, steps: int, trivial: bool = False):
+def _trivial_hash(k1, k2, x1, x2):
+    """Two multiply-xorshift rounds in place of Threefry's twenty: other numbers, as many of
+    them, drawn in the same places (only to measure what the real hash costs)."""
+    k1, k2, x1, x2 = (jnp.asarray(v, jnp.uint32) for v in (k1, k2, x1, x2))
+    a = (x1 ^ k1) * np.uint32(0x9E3779B1) + x2
+    b = (x2 ^ k2) * np.uint32(0x85EBCA77) + a
+    return a ^ (b >> np.uint32(15)), b ^ (a >> np.uint32(13))
+
+
+def steady_state(camera, world, lanes: int, warm: int, steps: int, trivial: bool = False,
+                 cheap_hash: bool = False):  # fmt: skip
     """``(advance, state)``: ``steps`` wavefront steps as one jitted call, and a state ``warm``
-    steps into a long render."""
+    steps into a long render. ``cheap_hash``: ``rng.threefry2x32`` replaced by
+    ``_trivial_hash`` while tracing."""
     camera = jax.tree.map(lambda x: x[None], camera)
     key = jax.random.key(1)
     impl, key_data = str(jax.random.key_impl(key)), jax.random.key_data(key[None])
     plan = wavefront.plan_for(camera, world, key_data, impl, 10_000, 50, 0, 1)
 
     def run(state, n):
-        real = wavefront.bounce
+        real, real_hash = wavefront.bounce, rng.threefry2x32
         wavefront.bounce = _trivial_bounce if trivial else real  # while tracing only
+        rng.threefry2x32 = _trivial_hash if cheap_hash else real_hash
         try:
             return jax.lax.fori_loop(
                 0, n, lambda i, s: wavefront.step(camera, world, plan, s), state
             )
         finally:
-            wavefront.bounce = real
+            wavefront.bounce, rng.threefry2x32 = real, real_hash
 
     slots = wavefront.slots_for(lanes)
     state = jax.jit(lambda: wavefront.start(camera, world, plan, lanes, slots))()
@@ -92,7 +108,7 @@ def without_boxes(world):
     return dataclasses.replace(world, shapes=tuple(shapes))
 
 
-VARIANTS = ("the step", "without the boxes", "around a trivial bounce")
+VARIANTS = ("the step", "without the boxes", "around a trivial bounce", "with a trivial hash")
 
 
 def main(argv=None) -> int:
@@ -107,11 +123,13 @@ def main(argv=None) -> int:
     runs = {}
     for name in names:
         camera, world = prepare(scene_of(name, args.width))
-        worlds = {"the step": (world, False), "without the boxes": (without_boxes(world), False),
-                  "around a trivial bounce": (world, True)}  # fmt: skip
-        for variant, (w, trivial) in worlds.items():
+        worlds = {"the step": (world, False, False),
+                  "without the boxes": (without_boxes(world), False, False),
+                  "around a trivial bounce": (world, True, False),
+                  "with a trivial hash": (world, False, True)}  # fmt: skip
+        for variant, (w, trivial, cheap) in worlds.items():
             runs[name, variant] = list(steady_state(camera, w, args.lanes, 200, args.steps,
-                                                    trivial))  # fmt: skip
+                                                    trivial, cheap))  # fmt: skip
     cpu = {k: [] for k in runs}
     for _ in range(args.calls):
         for k, run in runs.items():
@@ -123,11 +141,13 @@ def main(argv=None) -> int:
     print(f"{device}; {args.lanes} lanes, {args.steps} steps a call, median of {args.calls} calls;"
           " CPU ns per lane-step\n")  # fmt: skip
     print("| scene | the step | the walk through the boxes | the rest of the bounce "
-          "(shading, big spheres) | around the bounce (refill, draws, image) |")  # fmt: skip
-    print("|---|---:|---:|---:|---:|")
+          "(shading, big spheres) | around the bounce (refill, draws, image) | of the step: "
+          "Threefry beyond a trivial hash |")  # fmt: skip
+    print("|---|---:|---:|---:|---:|---:|")
     for name in names:
-        step, flat, around = (ns[name, v] for v in VARIANTS)
-        print(f"| {name} | {step:.0f} | {step - flat:.0f} | {flat - around:.0f} | {around:.0f} |")
+        step, flat, around, cheap = (ns[name, v] for v in VARIANTS)
+        print(f"| {name} | {step:.0f} | {step - flat:.0f} | {flat - around:.0f} | {around:.0f} "
+              f"| {step - cheap:.0f} |")  # fmt: skip
     return 0
 
 
