@@ -64,7 +64,7 @@ from .sky import Sky
 from .trace import ray_color, sample_image, sample_keys
 from .validate import prng_key, whole_at_least
 from .vec import cross, dot
-from .world import World, distinct_objects
+from .world import World, check_range, distinct_objects
 
 
 @jax.tree_util.register_dataclass
@@ -175,6 +175,10 @@ def scene_params(scene: Scene, *, defocus: bool | None = None) -> SceneParams:
     groups = {key: objects for key, objects in distinct_objects(scene).items() if objects}
     if not groups:
         raise ValueError("the scene has no primitives: nothing to differentiate")
+    for key, objects in groups.items():  # too big for float32: refused, as rt.render does
+        lookfrom = np.asarray(c.lookfrom, np.float64)
+        check_range(key, to_frame(SHAPES[key].to_arrays(objects), np.eye(3), lookfrom),
+                    jnp.float32, objects)  # fmt: skip
     shapes = {
         key: jax.tree.map(_f32, SHAPES[key].to_arrays(objects)) for key, objects in groups.items()
     }

@@ -237,3 +237,11 @@ def test_fit_refuses_bad_names_and_rates():
         fitting.fit(params, target, jax.random.key(0), learning_rate={"camera.vfov": -1.0}, steps=1)
     with pytest.raises(ValueError, match="camera.image_width"):
         params.get("camera.image_width")
+
+
+def test_a_sphere_too_big_for_float32_is_refused_by_name():
+    """As ``rt.render`` refuses it: in float32 its square would overflow and it would vanish."""
+    lesson = rt.builtin_scene("lesson_camera")
+    huge = rt.Sphere((0.0, 0.0, -1.2), 1e30, Lambertian((0.5, 0.5, 0.5)))
+    with pytest.raises(ValueError, match=r"radius 1e\+30.*float32 can square"):
+        d.scene_params(rt.Scene(lesson.camera, (lesson.spheres[0], huge)))
