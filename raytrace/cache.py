@@ -111,10 +111,15 @@ def _compile_here(jitted, args):
     persistent cache: an executable JAX loaded from there does not serialize whole on a CPU
     (the code of its kernels is left out, and a later process that loads it fails with
     "Function ... not found"; seen with jaxlib 0.10.2). So a kernel to keep is compiled with
-    JAX's cache off (``reset_cache`` makes JAX read the setting again, before and after)."""
-    from jax.experimental.compilation_cache import compilation_cache as jax_cache
+    JAX's cache off (``reset_cache`` makes JAX read the setting again, before and after).
+    None where this JAX cannot turn its cache off so: the caller then compiles as usual and
+    keeps nothing."""
+    try:
+        from jax.experimental.compilation_cache import compilation_cache as jax_cache
 
-    old = jax.config.jax_enable_compilation_cache
+        old = jax.config.jax_enable_compilation_cache
+    except (ImportError, AttributeError):  # a JAX without them: compiled as usual, not kept
+        return None
     jax_cache.reset_cache()
     jax.config.update("jax_enable_compilation_cache", False)
     try:
@@ -151,6 +156,8 @@ def compiled(jitted, args, static, *, keep: bool = True, probe=None):
     except Exception:  # noqa: BLE001 - unreadable, from another build, or does not run: again
         path.unlink(missing_ok=True)
     executable = _compile_here(jitted, args)
+    if executable is None:
+        return jitted.lower(*args).compile()
     part = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)

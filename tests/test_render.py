@@ -453,6 +453,25 @@ def test_kept_kernels_work_in_a_later_process_even_when_jax_had_them_cached(tmp_
     assert np.array_equal(run("untraced", "loaded"), first)  # and these are whole
 
 
+def test_a_jax_that_cannot_compile_around_its_cache_keeps_nothing(tmp_path):
+    """Without ``reset_cache`` a kernel cannot be compiled afresh for keeping (it might come
+    from JAX's cache, and not serialize whole): it is compiled as usual, and not kept."""
+    from raytrace import cache
+
+    old = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path))
+    try:
+        with jax.debug_key_reuse(False), mock.patch.dict(
+            sys.modules, {"jax.experimental.compilation_cache": None}
+        ):
+            double = jax.jit(lambda x: 2 * x)
+            run = cache.compiled(double, (np.arange(3.0),), ("double",))
+            assert np.array_equal(run(np.arange(3.0)), [0.0, 2.0, 4.0])
+        assert not list(tmp_path.glob("raytrace-executables/*.bin"))
+    finally:
+        jax.config.update("jax_compilation_cache_dir", old)
+
+
 def test_a_kept_kernel_is_loaded_without_tracing_and_renders_the_same_bits(key, tmp_path):
     """With the persistent cache on, a later process loads the renderer's compiled kernel
     instead of tracing it again (``cache.compiled``); here a second render in this process,
