@@ -82,8 +82,9 @@ def _leaf_key(x) -> str:
 
 def executable_key(args, static) -> str | None:
     """The key of the executable for ``args`` (a pytree) and ``static`` (what else fixes the
-    program: a name, the static arguments; ``XLA_FLAGS`` counts too: XLA compiles by them), or None when it cannot be kept (a checker on, no
-    persistent cache, arguments that do not pickle)."""
+    program: a name, the static arguments; ``XLA_FLAGS`` count too: XLA compiles by them), or
+    None when it cannot be kept (a checker on, no persistent cache, arguments that do not
+    pickle)."""
     if not jax.config.jax_compilation_cache_dir or any(
         getattr(jax.config, name, False) for name in _CHECKERS
     ):

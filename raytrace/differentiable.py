@@ -175,13 +175,11 @@ def scene_params(scene: Scene, *, defocus: bool | None = None) -> SceneParams:
     groups = {key: objects for key, objects in distinct_objects(scene).items() if objects}
     if not groups:
         raise ValueError("the scene has no primitives: nothing to differentiate")
-    for key, objects in groups.items():  # too big for float32: refused, as rt.render does
-        lookfrom = np.asarray(c.lookfrom, np.float64)
-        check_range(key, to_frame(SHAPES[key].to_arrays(objects), np.eye(3), lookfrom),
-                    jnp.float32, objects)  # fmt: skip
-    shapes = {
-        key: jax.tree.map(_f32, SHAPES[key].to_arrays(objects)) for key, objects in groups.items()
-    }
+    arrays = {key: SHAPES[key].to_arrays(objects) for key, objects in groups.items()}
+    lookfrom = np.asarray(c.lookfrom, np.float64)
+    for key, shape in arrays.items():  # too big for float32: refused, as rt.render does
+        check_range(key, to_frame(shape, np.eye(3), lookfrom), jnp.float32, groups[key])
+    shapes = {key: jax.tree.map(_f32, shape) for key, shape in arrays.items()}
     codes, params = material_kinds.pack(
         [o.material for objects in groups.values() for o in objects]
     )
