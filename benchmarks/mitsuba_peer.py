@@ -1,6 +1,6 @@
 """A peer to measure against: the book's path tracer as one Mitsuba 3 LLVM kernel.
 
-Mitsuba 3 (``pip install mitsuba``, in a virtual environment of its own: it is a benchmark-only
+Mitsuba 3 (``pip install mitsuba numpy``, in a virtual environment of its own: it is a benchmark-only
 peer, never a dependency of raytrace) traces rays through Embree's BVH and JIT-compiles the rest
 with LLVM over all CPU cores. This script renders a raytrace scene file with the *book's*
 integrator written as one Mitsuba ``SamplingIntegrator``: its bounce loop is a ``@dr.syntax``
@@ -28,7 +28,7 @@ segments per second, the mean colour, and the efficiency ``1 / (variance x secon
 variance of a pixel estimated from two independent renders (``mean((a - b)²) / 2``, no
 reference image needed), as ``peer_compare.py`` computes it for raytrace.
 
-    python3 -m venv /tmp/mitsuba-venv && /tmp/mitsuba-venv/bin/pip install mitsuba==3.9.1
+    python3 -m venv /tmp/mitsuba-venv && /tmp/mitsuba-venv/bin/pip install mitsuba==3.9.1 numpy
     apt-get install libllvm19    # Debian's LLVM 14 and 15 cannot compile Dr.Jit's kernels
     .venv/bin/python -c "import raytrace as rt; rt.save_scene(rt.builtin_scene('final_cover'), '/tmp/cover.json')"
     DRJIT_LIBLLVM_PATH=/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1 \\

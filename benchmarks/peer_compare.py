@@ -17,7 +17,7 @@ alike), each renders two independent images at each ``--spp``; efficiency is
 spp, the median over rounds of each one's efficiency and rays/s, and of the efficiency ratio
 taken within each round. A failed check exits with status 1 and prints no ratio.
 
-    /tmp/mitsuba-venv/bin/pip install mitsuba==3.9.1     # its own environment: never raytrace's
+    /tmp/mitsuba-venv/bin/pip install mitsuba==3.9.1 numpy  # its own environment: never raytrace's
     .venv/bin/python benchmarks/peer_compare.py --mitsuba /tmp/mitsuba-venv/bin/python \\
         --llvm /usr/lib/x86_64-linux-gnu/libLLVM.so.19.1 --spp 8 32 --rounds 3
 
@@ -75,8 +75,11 @@ def mitsuba_pair(python, llvm, scene_path, spp, depth, threads):
     out = subprocess.run(
         [python, str(HERE / "mitsuba_peer.py"), str(scene_path), "--spp", str(spp),
          "--depth", str(depth), "--repeats", "1", "--threads", str(threads)],
-        env=env, capture_output=True, text=True, check=True,
+        env=env, capture_output=True, text=True, check=False,
     )  # fmt: skip
+    if out.returncode:  # say what the peer said (a missing module, a missing LLVM), not a trace
+        sys.exit(f"peer_compare: the Mitsuba peer failed ({python}, exit {out.returncode}):\n"
+                 f"{out.stderr.strip()[-2000:]}")  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
