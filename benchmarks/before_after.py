@@ -15,6 +15,9 @@ then from a second process reading that cache (cached), for each scene and side.
     git worktree add /tmp/raytrace-base <commit>        # the baseline
     .venv/bin/python benchmarks/before_after.py --baseline /tmp/raytrace-base \\
         --scenes lesson_camera lesson_wide final_cover --spp 16 --rounds 5
+
+A scene is a built-in name or a scene file (``rt.save_scene`` writes one), which both
+checkouts load.
 """
 
 from __future__ import annotations
@@ -43,7 +46,9 @@ if sys.argv[1] == "cache":
 print(json.dumps({"ready": True, "devices": jax.device_count()}), flush=True)
 for line in sys.stdin:
     req = json.loads(line)
-    scene = rt.builtin_scene(req["scene"]).with_camera(image_width=req["width"])
+    name = req["scene"]
+    scene = rt.builtin_scene(name) if name in rt.BUILTIN_SCENES else rt.load_scene(name)
+    scene = scene.with_camera(image_width=req["width"])
     image, stats = rt.render_with_stats(
         None, scene, jax.random.key(req["seed"]), req["spp"], req["depth"]
     )

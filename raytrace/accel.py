@@ -95,7 +95,14 @@ than one (whole renders: 1.15x and 1.7x); one level's cost grows about linearly 
 lines cross near 95 clusters."""
 
 BIG = 8.0
-"""A sphere with more than ``BIG`` times the median radius is tested by every ray."""
+"""A sphere with more than ``BIG`` times the median radius is tested by every ray (up to
+``MAX_BIG`` of them)."""
+
+MAX_BIG = WIDTH
+"""The most spheres every ray tests beside the boxes: the ``MAX_BIG`` largest of those ``BIG``
+picks, the rest go into clusters. Testing them all costs every ray about what one cluster's
+visit does, and a scene with a second size class (40% of its balls 10 times the others')
+picked 1,601: every ray tested them all, and it rendered 8x slower than with a 50/50 mix."""
 
 
 @jax.tree_util.register_dataclass
@@ -145,8 +152,13 @@ def _split(centers: np.ndarray, order: np.ndarray, width: int) -> list[np.ndarra
 
 
 def big_spheres(radii: np.ndarray) -> np.ndarray:
-    """Indices of the spheres every ray tests (a rule on radii alone: rotation-invariant)."""
-    return np.flatnonzero(radii > BIG * np.median(radii)).astype(np.int32)
+    """Indices of the spheres every ray tests, ascending: those more than ``BIG`` times the
+    median radius, the ``MAX_BIG`` largest of them (ties to the lower index). A rule on radii
+    alone: rotation-invariant."""
+    radii = np.asarray(radii, np.float64)
+    picked = np.flatnonzero(radii > BIG * np.median(radii))
+    largest = picked[np.argsort(-radii[picked], kind="stable")[:MAX_BIG]]
+    return np.sort(largest).astype(np.int32)
 
 
 def use_clusters(n_spheres: int) -> bool:
@@ -635,6 +647,7 @@ def accelerate(shape, rotation: np.ndarray, cast, *, naive: bool = False):
 __all__ = [
     "BIG",
     "GROUP",
+    "MAX_BIG",
     "MIN_GROUPS",
     "MIN_SPHERES",
     "WIDTH",

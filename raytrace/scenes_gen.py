@@ -10,7 +10,9 @@ skip past does in any large scene.
 
 from __future__ import annotations
 
-from .scene import Scene, final_cover_scene
+import numpy as np
+
+from .scene import CameraSettings, Lambertian, Scene, Sphere, final_cover_scene
 from .validate import whole_at_least
 
 SCALING_GRIDS = (3, 11, 22, 45, 158)
@@ -30,4 +32,25 @@ def scaling_scenes(grids=SCALING_GRIDS, seed: int = 0, **camera) -> dict[int, Sc
     return {len(s.spheres): s for s in scenes}
 
 
-__all__ = ["SCALING_GRIDS", "scaling_scenes", "wide_cover_scene"]
+def two_sizes_scene(n: int = 4000, seed: int = 0, **camera) -> Scene:
+    """A ground and ``n`` diffuse balls of two sizes, 60% of radius 0.1 and 40% of radius 1,
+    strewn at random over a square floor (120 units wide at 4,000 balls; the side grows with
+    the square root of ``n``): a scene whose median radius is the small balls', so that every
+    large one is 10 times it (``accel.MAX_BIG`` is about such scenes). Keyword arguments
+    override camera settings."""
+    n = whole_at_least("n", n)
+    g = np.random.default_rng(seed)
+    half = 60.0 * (n / 4000) ** 0.5
+    balls = [Sphere((0.0, -1000.0, 0.0), 1000.0, Lambertian((0.5, 0.5, 0.5)))]
+    for k in range(n):
+        r = 0.1 if k % 5 < 3 else 1.0
+        centre = (float(g.uniform(-half, half)), r, float(g.uniform(-half, half)))
+        balls.append(Sphere(centre, r, Lambertian(tuple(float(x) for x in g.random(3)))))
+    far = half / 2
+    settings = CameraSettings(image_width=400, vfov=30.0, lookfrom=(far, far / 5, far),
+                              lookat=(0.0, 0.0, 0.0), max_depth=50)  # fmt: skip
+    scene = Scene(settings, tuple(balls))
+    return scene.with_camera(**camera) if camera else scene
+
+
+__all__ = ["SCALING_GRIDS", "scaling_scenes", "two_sizes_scene", "wide_cover_scene"]

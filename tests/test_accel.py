@@ -16,7 +16,7 @@ from raytrace.hittable import Interval
 from raytrace.ray import Ray
 from raytrace.sampling import random_unit_vector
 from raytrace.scene import builtin_scene
-from raytrace.scenes_gen import SCALING_GRIDS, scaling_scenes, wide_cover_scene
+from raytrace.scenes_gen import SCALING_GRIDS, scaling_scenes, two_sizes_scene, wide_cover_scene
 from raytrace.sphere import Spheres
 from raytrace.wavefront import default_lanes
 from raytrace.world import prepare
@@ -97,6 +97,28 @@ def test_every_small_sphere_is_in_one_box_that_holds_it(cover):
     assert big == {0}  # the ground, radius 1000, is tested by every ray
     assert sorted(index[index >= 0].tolist()) == sorted(set(range(n)) - big)
     assert np.all(_boxes_hold_their_spheres(clusters, spheres)[index >= 0])
+
+
+def test_a_second_size_class_goes_into_the_boxes_beyond_max_big(key):
+    # 81 spheres are over BIG times the median radius; testing them all would cost every ray
+    # more than two cluster visits, so only the MAX_BIG largest stay out of the boxes.
+    scene = two_sizes_scene(200, seed=3, image_width=32, max_depth=8)
+    radii = np.array([s.radius for s in scene.spheres])
+    assert np.sum(radii > accel.BIG * np.median(radii)) == 81
+    camera, world = prepare(scene)
+    clusters, spheres = world.shapes[0].clusters, world.shapes[0].spheres
+    big = np.asarray(clusters.big)
+    assert len(big) == accel.MAX_BIG and 0 in big  # the ground first of all
+    assert np.all(np.diff(big) > 0) and np.all(radii[big] >= 1.0)
+    index = np.asarray(clusters.index)
+    assert sorted(index[index >= 0].tolist()) == sorted(set(range(len(radii))) - set(big))
+    assert np.all(_boxes_hold_their_spheres(clusters, spheres)[index >= 0])
+    rays, leaving = _camera_and_bounce_rays(camera, world, key, 1024)
+    t_b, i_b, _ = map(np.asarray, _nearest(accel.without_clusters(world), rays, leaving))
+    t_a, i_a, _ = map(np.asarray, _nearest(world, rays, leaving))
+    assert np.mean(radii[i_b[i_b >= 0]] == 1.0) > 0.05  # large balls are hit, and found
+    np.testing.assert_array_equal(i_a, i_b)
+    np.testing.assert_allclose(t_a[i_b >= 0], t_b[i_b >= 0], rtol=4e-7, atol=16 * 1.2e-7)
 
 
 def test_two_levels_every_cluster_box_is_in_its_group_box_and_empty_ones_are_never_entered(
