@@ -14,7 +14,9 @@ spheres).
   The split depends only on the number of spheres, so the arrays' shapes do too: moving the
   camera changes the boxes' values, never the kernel.
 * **Big spheres stay out.** A sphere far bigger than the rest (the ground of radius 1000) would
-  make every box that held it useless, so such spheres are tested by every ray, as before.
+  make every box that held it useless, so such spheres are tested by every ray, as before: the
+  ``MAX_BIG`` largest at most. More of them than that are a second size class of the scene,
+  not a ground, and go into the boxes like the rest.
 * **Traversal, per ray, one level** (up to ``MIN_GROUPS * GROUP`` clusters, the book's 487
   spheres included): one vectorised slab test against every box (one fused loop, like the sphere
   test) gives each cluster's entry distance; then, nearest box first, the ray tests that box's
