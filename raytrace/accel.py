@@ -15,8 +15,8 @@ spheres).
   camera changes the boxes' values, never the kernel.
 * **Big spheres stay out.** A sphere far bigger than the rest (the ground of radius 1000) would
   make every box that held it useless, so such spheres are tested by every ray, as before: the
-  ``MAX_BIG`` largest at most. More of them than that are a second size class of the scene,
-  not a ground, and go into the boxes like the rest.
+  ``MAX_BIG`` largest at most, unless they are huge (``HUGE``). More of them than that are a
+  second size class of the scene, not a ground, and go into the boxes like the rest.
 * **Traversal, per ray, one level** (up to ``MIN_GROUPS * GROUP`` clusters, the book's 487
   spheres included): one vectorised slab test against every box (one fused loop, like the sphere
   test) gives each cluster's entry distance; then, nearest box first, the ray tests that box's
@@ -101,10 +101,17 @@ BIG = 8.0
 ``MAX_BIG`` of them)."""
 
 MAX_BIG = WIDTH
-"""The most spheres every ray tests beside the boxes: the ``MAX_BIG`` largest of those ``BIG``
-picks, the rest go into clusters. Testing them all costs every ray about what one cluster's
-visit does, and a scene with a second size class (40% of its balls 10 times the others')
-picked 1,601: every ray tested them all, and it rendered 8x slower than with a 50/50 mix."""
+"""The most spheres every ray tests beside the boxes, huge ones apart (``HUGE``): the
+``MAX_BIG`` largest of those ``BIG`` picks; the rest go into clusters. Testing them costs every
+ray about what one cluster's visit does. A scene with a second size class (40% of its balls 10
+times the others') picked 1,601: every ray tested them all, and it rendered 5x slower than with
+the cap (``scenes_gen.two_sizes_scene``)."""
+
+HUGE = 0.25
+"""A sphere ``BIG`` picks whose radius is over ``HUGE`` times the span of the other spheres'
+centres stays out of the boxes, beyond ``MAX_BIG`` too: its box would cover much of the scene,
+so nearly every ray would visit its cluster (a room walled by 48 spheres of radius 1000 rendered
+1.5x slower with 17 of them in clusters)."""
 
 
 @jax.tree_util.register_dataclass
@@ -153,14 +160,23 @@ def _split(centers: np.ndarray, order: np.ndarray, width: int) -> list[np.ndarra
     return _split(centers, ranked[:n_left], width) + _split(centers, ranked[n_left:], width)
 
 
-def big_spheres(radii: np.ndarray) -> np.ndarray:
-    """Indices of the spheres every ray tests, ascending: those more than ``BIG`` times the
-    median radius, the ``MAX_BIG`` largest of them (ties to the lower index). A rule on radii
-    alone: rotation-invariant."""
+def big_spheres(radii: np.ndarray, centers: np.ndarray | None = None) -> np.ndarray:
+    """Indices of the spheres every ray tests, ascending: of those with more than ``BIG``
+    times the median radius, the ``MAX_BIG`` largest (ties to the lower index), and, given the
+    ``centers: [n, 3]``, every huge one (``HUGE``). A rule on radii and distances alone:
+    rotation-invariant."""
     radii = np.asarray(radii, np.float64)
     picked = np.flatnonzero(radii > BIG * np.median(radii))
-    largest = picked[np.argsort(-radii[picked], kind="stable")[:MAX_BIG]]
-    return np.sort(largest).astype(np.int32)
+    order = picked[np.argsort(-radii[picked], kind="stable")]
+    keep, beyond = order[:MAX_BIG], order[MAX_BIG:]
+    if centers is not None and len(beyond):
+        # The span of the rest (half the spheres at least): twice the distance from their
+        # centroid within which 90% of them lie.
+        others = np.setdiff1d(np.arange(len(radii)), picked)
+        rest = np.asarray(centers, np.float64).reshape(-1, 3)[others]
+        span = 2 * np.percentile(np.linalg.norm(rest - rest.mean(axis=0), axis=1), 90)
+        keep = np.concatenate([keep, beyond[radii[beyond] > HUGE * span]])
+    return np.sort(keep).astype(np.int32)
 
 
 def use_clusters(n_spheres: int) -> bool:
@@ -213,7 +229,7 @@ def build(
     camera_centers = np.asarray(centers, np.float64).reshape(-1, 3)
     centers = camera_centers @ axes.T
     radii = np.asarray(radii, np.float64)
-    big = big_spheres(radii)
+    big = big_spheres(radii, centers)
     small = np.setdiff1d(np.arange(len(radii)), big).astype(np.int64)
     if group is None:
         group = clusters_per_group(len(small), width)
@@ -649,6 +665,7 @@ def accelerate(shape, rotation: np.ndarray, cast, *, naive: bool = False):
 __all__ = [
     "BIG",
     "GROUP",
+    "HUGE",
     "MAX_BIG",
     "MIN_GROUPS",
     "MIN_SPHERES",

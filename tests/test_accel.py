@@ -15,7 +15,7 @@ from raytrace.camera import get_ray
 from raytrace.hittable import Interval
 from raytrace.ray import Ray
 from raytrace.sampling import random_unit_vector
-from raytrace.scene import builtin_scene
+from raytrace.scene import CameraSettings, Lambertian, Scene, Sphere, builtin_scene
 from raytrace.scenes_gen import SCALING_GRIDS, scaling_scenes, two_sizes_scene, wide_cover_scene
 from raytrace.sphere import Spheres
 from raytrace.wavefront import default_lanes
@@ -119,6 +119,29 @@ def test_a_second_size_class_goes_into_the_boxes_beyond_max_big(key):
     assert np.mean(radii[i_b[i_b >= 0]] == 1.0) > 0.05  # large balls are hit, and found
     np.testing.assert_array_equal(i_a, i_b)
     np.testing.assert_allclose(t_a[i_b >= 0], t_b[i_b >= 0], rtol=4e-7, atol=16 * 1.2e-7)
+
+
+def test_huge_spheres_stay_out_of_the_boxes_however_many(key):
+    # A room walled by 48 spheres of radius 1000 around 150 small balls: each wall's box would
+    # cover the scene, so all 49 (the floor too) are tested by every ray, beyond MAX_BIG.
+    angles = 2 * np.pi * np.arange(48) / 48
+    walls = [Sphere((1015 * np.cos(a), 0.0, 1015 * np.sin(a)), 1000.0, Lambertian((0.6,) * 3))
+             for a in angles]  # fmt: skip
+    g = np.random.default_rng(0)
+    balls = [Sphere((g.uniform(-10, 10), 0.2, g.uniform(-10, 10)), 0.2, Lambertian((0.3,) * 3))
+             for _ in range(150)]  # fmt: skip
+    floor = Sphere((0.0, -1000.0, 0.0), 1000.0, Lambertian((0.5,) * 3))
+    settings = CameraSettings(image_width=32, vfov=60.0, lookfrom=(8.0, 3.0, 8.0),
+                              lookat=(0.0, 0.0, 0.0), max_depth=8)  # fmt: skip
+    scene = Scene(settings, (*walls, floor, *balls))
+    camera, world = prepare(scene)
+    clusters = world.shapes[0].clusters
+    assert np.asarray(clusters.big).tolist() == list(range(49))
+    rays, leaving = _camera_and_bounce_rays(camera, world, key, 512)
+    _, i_b, _ = map(np.asarray, _nearest(accel.without_clusters(world), rays, leaving))
+    _, i_a, _ = map(np.asarray, _nearest(world, rays, leaving))
+    assert 0.2 < np.mean(i_b < 48) < 1.0  # walls and balls both hit
+    np.testing.assert_array_equal(i_a, i_b)
 
 
 def test_two_levels_every_cluster_box_is_in_its_group_box_and_empty_ones_are_never_entered(
