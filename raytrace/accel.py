@@ -346,8 +346,7 @@ def _visit(clusters: Clusters, r: _Ray, c, best_t, best_i, t_min, t_max):
     index = clusters.index.reshape(-1, w)[c]
     packed = clusters.packed[c]
     group = Spheres(packed[:3].T, packed[3])
-    local_left = jnp.min(jnp.where(index == r.left, jnp.arange(w, dtype=jnp.int32), w))
-    t = sphere_t(group, r.ray, local_left, t_min, inside=r.inside, t_max=t_max)
+    t = sphere_t(group, r.ray, r.left, t_min, inside=r.inside, t_max=t_max, ids=index)
     t = jnp.where(index >= 0, t, jnp.inf)
     t_c = jnp.min(t)
     i_c = jnp.min(jnp.where(t == t_c, index, _NONE))

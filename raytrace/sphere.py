@@ -65,6 +65,7 @@ def sphere_t(
     naive: bool = False,
     inside: jax.Array | None = None,
     t_max: float = jnp.inf,
+    ids: jax.Array | None = None,
 ) -> jax.Array:
     """For one ray, the nearest ``t`` in ``(t_min, t_max)`` on each sphere, ``[n]`` (``inf``
     where none).
@@ -74,7 +75,10 @@ def sphere_t(
     default it is read off the direction, ``h > 0``, which rounding can get wrong for grazing
     rays). Written on coordinate arrays (``center[:, 0]``, ...) so that, vmapped over a wavefront
     of rays, XLA fuses the whole test into one loop over ``[rays, spheres]``. ``naive=True`` is
-    the book's own test, without either fix (to show, in float32, what they fix).
+    the book's own test, without either fix (to show, in float32, what they fix). ``ids: [n]``,
+    the numbers ``left`` is compared with (default ``0 .. n - 1``): a cluster of the
+    acceleration structure passes its spheres' numbers in the world, and needs no search for
+    the one the ray leaves.
     """
     if naive:
         t = naive_sphere_t(spheres, ray, t_min)
@@ -83,7 +87,8 @@ def sphere_t(
         t = jnp.where(near > t_min, near, far)
         # The sphere this ray leaves: only an inward ray meets it, at the far root.
         inward = h > 0 if inside is None else inside
-        leaves = jnp.arange(spheres.radius.shape[-1]) == left
+        ids = jnp.arange(spheres.radius.shape[-1]) if ids is None else ids
+        leaves = ids == left
         t = jnp.where(leaves, jnp.where(inward, far, jnp.inf), t)
         t = jnp.where(hits_line & (t > t_min), t, jnp.inf)
     return jnp.where(t < t_max, t, jnp.inf)
