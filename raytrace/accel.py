@@ -104,7 +104,7 @@ MAX_BIG = WIDTH
 """The most spheres every ray tests beside the boxes, huge ones apart (``HUGE``): the
 ``MAX_BIG`` largest of those ``BIG`` picks; the rest go into clusters. Testing them costs every
 ray about what one cluster's visit does. A scene with a second size class (40% of its balls 10
-times the others') picked 1,601: every ray tested them all, and it rendered 5x slower than with
+times the others') picked 1,601: every ray tested them all, and it rendered 5-6x slower than with
 the cap (``scenes_gen.two_sizes_scene``)."""
 
 HUGE = 0.25

@@ -94,4 +94,7 @@ def show(linear: ArrayLike, title: str | None = None, ax=None):
     return ax
 
 
-__all__ = ["BLOCK", "PNG_LEVEL", "linear_to_gamma", "png_bytes", "save_linear", "save_png", "show", "to_uint8"]
+__all__ = [
+    "BLOCK", "PNG_LEVEL", "linear_to_gamma", "png_bytes", "save_linear", "save_png", "show",
+    "to_uint8",
+]  # fmt: skip

@@ -35,7 +35,7 @@ def scaling_scenes(grids=SCALING_GRIDS, seed: int = 0, **camera) -> dict[int, Sc
 def two_sizes_scene(n: int = 4000, seed: int = 0, **camera) -> Scene:
     """A ground and ``n`` diffuse balls of two sizes, 60% of radius 0.1 and 40% of radius 1,
     strewn at random over a square floor (120 units wide at 4,000 balls; the side grows with
-    the square root of ``n``): a scene whose median radius is the small balls', so that every
+    the square root of ``n``), seen from above the balls: a scene whose median radius is the small balls', so that every
     large one is 10 times it (``accel.MAX_BIG`` is about such scenes). Keyword arguments
     override camera settings."""
     n = whole_at_least("n", n)
@@ -47,7 +47,7 @@ def two_sizes_scene(n: int = 4000, seed: int = 0, **camera) -> Scene:
         centre = (float(g.uniform(-half, half)), r, float(g.uniform(-half, half)))
         balls.append(Sphere(centre, r, Lambertian(tuple(float(x) for x in g.random(3)))))
     far = half / 2
-    settings = CameraSettings(image_width=400, vfov=30.0, lookfrom=(far, far / 5, far),
+    settings = CameraSettings(image_width=400, vfov=30.0, lookfrom=(far, max(far / 5, 4.0), far),
                               lookat=(0.0, 0.0, 0.0), max_depth=50)  # fmt: skip
     scene = Scene(settings, tuple(balls))
     return scene.with_camera(**camera) if camera else scene
