@@ -17,7 +17,9 @@ alike), each renders two independent images at each ``--spp``; efficiency is
 spp, the median over rounds of each one's efficiency and rays/s, and of the efficiency ratio
 taken within each round. A failed check exits with status 1 and prints no ratio.
 
-    /tmp/mitsuba-venv/bin/pip install mitsuba==3.9.1 numpy  # its own environment: never raytrace's
+    python3 -m venv /tmp/mitsuba-venv          # its own environment: never raytrace's
+    /tmp/mitsuba-venv/bin/pip install mitsuba==3.9.1 numpy
+    apt-get install libllvm19                  # Debian's LLVM 14 and 15 cannot compile Dr.Jit's
     .venv/bin/python benchmarks/peer_compare.py --mitsuba /tmp/mitsuba-venv/bin/python \\
         --llvm /usr/lib/x86_64-linux-gnu/libLLVM.so.19.1 --spp 8 32 --rounds 3
 
