@@ -35,9 +35,9 @@ def scaling_scenes(grids=SCALING_GRIDS, seed: int = 0, **camera) -> dict[int, Sc
 def two_sizes_scene(n: int = 4000, seed: int = 0, **camera) -> Scene:
     """A ground and ``n`` diffuse balls of two sizes, 60% of radius 0.1 and 40% of radius 1,
     strewn at random over a square floor (120 units wide at 4,000 balls; the side grows with
-    the square root of ``n``), seen from above the balls: a scene whose median radius is the small balls', so that every
-    large one is 10 times it (``accel.MAX_BIG`` is about such scenes). Keyword arguments
-    override camera settings."""
+    the square root of ``n``), seen from above the balls: a scene whose median radius is the
+    small balls', so that every large one is 10 times it (``accel.MAX_BIG`` is about such
+    scenes). Keyword arguments override camera settings."""
     n = whole_at_least("n", n)
     g = np.random.default_rng(seed)
     half = 60.0 * (n / 4000) ** 0.5
