@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
-import io
 import math
 import threading
 import time
@@ -37,6 +36,7 @@ import numpy as np
 
 from .batch import Orbit
 from .camera import Camera, initialize
+from .image import png_bytes
 from .rendering import per_ray_image
 from .scene import Scene
 from .validate import whole_at_least
@@ -144,16 +144,6 @@ class Viewer:
         return f"preview {self.fps:.1f} fps at {self.scene.camera.image_width} px; {self.spp} spp"
 
 
-def _png(image: np.ndarray) -> bytes:
-    from PIL import Image  # matplotlib's own dependency
-
-    from .image import to_uint8
-
-    buffer = io.BytesIO()
-    Image.fromarray(to_uint8(image)).save(buffer, format="PNG")
-    return buffer.getvalue()
-
-
 def _shell():
     """The IPython shell this runs in, or None (a script, a test)."""
     try:
@@ -212,7 +202,7 @@ class Interactive:
         self._start_refining()
 
     def show(self, image) -> None:
-        self.picture.value = _png(image)
+        self.picture.value = png_bytes(image)
         self.label.value = self.viewer.status()
 
     def refine(self) -> None:
