@@ -160,16 +160,16 @@ def _split(centers: np.ndarray, order: np.ndarray, width: int) -> list[np.ndarra
     return _split(centers, ranked[:n_left], width) + _split(centers, ranked[n_left:], width)
 
 
-def big_spheres(radii: np.ndarray, centers: np.ndarray | None = None) -> np.ndarray:
+def big_spheres(radii: np.ndarray, centers: np.ndarray) -> np.ndarray:
     """Indices of the spheres every ray tests, ascending: of those with more than ``BIG``
-    times the median radius, the ``MAX_BIG`` largest (ties to the lower index), and, given the
-    ``centers: [n, 3]``, every huge one (``HUGE``). A rule on radii and distances alone:
+    times the median radius, the ``MAX_BIG`` largest (ties to the lower index), and every huge
+    one (``HUGE``; ``centers: [n, 3]``). A rule on radii and distances alone:
     rotation-invariant."""
     radii = np.asarray(radii, np.float64)
     picked = np.flatnonzero(radii > BIG * np.median(radii))
     order = picked[np.argsort(-radii[picked], kind="stable")]
     keep, beyond = order[:MAX_BIG], order[MAX_BIG:]
-    if centers is not None and len(beyond):
+    if len(beyond):
         # The span of the rest (half the spheres at least): twice the distance from their
         # centroid within which 90% of them lie.
         others = np.setdiff1d(np.arange(len(radii)), picked)
