@@ -5,7 +5,8 @@ benchmark-only peer, never a dependency of raytrace) traces rays through Embree'
 JIT-compiles the rest with LLVM over all CPU cores. This script renders a raytrace scene file
 with the *book's* integrator written as one Mitsuba ``SamplingIntegrator``: its bounce loop is
 a ``@dr.syntax`` ``while`` loop, which Dr.Jit records symbolically, so the whole render (camera
-rays, every bounce, the film) is one kernel with no Python between bounces. What it computes is the book's:
+rays, every bounce, the film) is one kernel with no Python between bounces. What it computes is
+the book's:
 
 * the camera: Mitsuba's ``perspective`` sensor (a pinhole, ``vfov`` on the vertical axis) or
   ``thinlens`` (the book's defocus disk, radius ``focus_dist tan(defocus_angle / 2)``, the focus
